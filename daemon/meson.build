@@ -1,0 +1,1 @@
+# daemon: converged and the denoiser/estimator library (issues 3-5).

@@ -1,0 +1,33 @@
+project('converge', 'c',
+  version: '0.1.0',
+  license: 'Apache-2.0',
+  meson_version: '>= 1.0.0',
+  default_options: ['c_std=c17', 'warning_level=2', 'werror=true',
+                    'buildtype=release', 'b_ndebug=if-release'])
+
+cc = meson.get_compiler('c')
+add_project_arguments('-D_GNU_SOURCE', language: 'c')
+
+m_dep = cc.find_library('m')
+threads_dep = dependency('threads')
+
+# libembree-dev ships a CMake config but no pkg-config file; the library and
+# header are enough for the C API.
+embree_dep = cc.find_library('embree3', has_headers: ['embree3/rtcore.h'])
+# Only the C API of OpenEXR (OpenEXRCore): the C++ layers are not linked.
+openexr_cflags = dependency('OpenEXR').partial_dependency(compile_args: true, includes: true)
+openexr_core_dep = declare_dependency(
+  dependencies: [openexr_cflags, cc.find_library('OpenEXRCore-3_1')])
+jansson_dep = dependency('jansson')
+png_dep = dependency('libpng')
+jpeg_dep = dependency('libjpeg')
+microhttpd_dep = dependency('libmicrohttpd')
+sqlite_dep = dependency('sqlite3')
+
+subdir('proto')
+subdir('image')
+subdir('worker')
+subdir('daemon')
+subdir('cli')
+subdir('tests')
+subdir('bench')

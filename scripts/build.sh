@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# Configures (once) and builds converge into build/ (release) and, with
+# --asan, build-asan/ (address + undefined sanitizers). Idempotent.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+configure() { # dir, meson options...
+  local dir=$1; shift
+  if [ ! -f "$dir/build.ninja" ]; then meson setup "$dir" "$@" >/dev/null; fi
+}
+configure build --buildtype=release
+ninja -C build >/dev/null
+if [ "${1:-}" = "--asan" ]; then
+  configure build-asan --buildtype=debugoptimized -Db_sanitize=address,undefined -Db_lundef=false
+  ninja -C build-asan >/dev/null
+fi

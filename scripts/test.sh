@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Installs what the tests need, builds release and sanitizer builds, runs
+# every test suite in both, and ends with the line "N passed, N failed".
+set -uo pipefail
+cd "$(dirname "$0")/.."
+scripts/install-deps.sh test || { echo "0 passed, 1 failed"; exit 1; }
+if ! scripts/build.sh --asan; then
+  echo "build failed"
+  echo "0 passed, 1 failed"
+  exit 1
+fi
+status=0
+# The sanitizer build is slower: give its tests more time.
+meson test -C build --print-errorlogs --num-processes 2 || status=1
+meson test -C build-asan --print-errorlogs --num-processes 2 --timeout-multiplier 4 || status=1
+python3 - build/meson-logs/testlog.json build-asan/meson-logs/testlog.json <<'PY'
+import json, sys
+counts = {"passed": 0, "failed": 0, "skipped": 0}
+for path in sys.argv[1:]:
+    with open(path) as f:
+        for line in f:
+            r = json.loads(line)
+            res = r.get("result")
+            if res in ("OK", "EXPECTEDFAIL"):
+                counts["passed"] += 1
+            elif res == "SKIP":
+                counts["skipped"] += 1
+                print(f"skipped: {r['name']} ({path.split('/')[0]})")
+            else:
+                counts["failed"] += 1
+                print(f"failed: {r['name']} ({path.split('/')[0]}): {res}")
+print(f"{counts['passed']} passed, {counts['failed']} failed, {counts['skipped']} skipped")
+PY
+[ $? -eq 0 ] || status=1
+exit $status

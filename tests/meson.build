@@ -1,0 +1,46 @@
+# Tests: one file per feature, grouped in meson suites (unit, integration,
+# accuracy, stress, fuzz, browser). Exit code 77 is a reported skip.
+# Each section below belongs to one area; add a test inside its section.
+test_inc = include_directories('.')
+scenes_dir = meson.project_source_root() / '..' / 'shared' / 'scenes'
+test_env = environment()
+test_env.set('CV_SHARED_SCENES', scenes_dir)
+test_env.set('CV_TEST_DATA', meson.current_source_dir() / 'data')
+test_env.set('CV_CONVERGE', converge_exe.full_path())
+test_env.set('UBSAN_OPTIONS', 'print_stacktrace=1:halt_on_error=1')
+test_env.set('ASAN_OPTIONS', 'detect_leaks=1:abort_on_error=0')
+
+# C unit tests: [name, suite, extra dependencies, timeout seconds]
+c_tests = []
+
+# --- moments and errors (proto/) ---
+c_tests += [['test_moments', 'unit', [], 30]]
+
+# --- renderer core (worker/: integrator, BSDF, lights, environment) ---
+# (renderer-core tests go here)
+
+# --- OBJ/MTL and textures (worker/scene_obj.c, worker/texture.c) ---
+# (OBJ tests go here)
+
+# --- glTF (worker/scene_gltf.c) ---
+# (glTF tests go here)
+
+# --- image files (image/) ---
+# (image tests go here)
+
+foreach t : c_tests
+  exe = executable(t[0], t[0] + '.c', include_directories: test_inc,
+    dependencies: [render_dep, image_dep] + t[2])
+  test(t[0], exe, suite: t[1], env: test_env, timeout: t[3],
+    workdir: meson.current_build_dir())
+endforeach
+
+# Shell tests (the CLI and external readers): [name, suite, timeout seconds]
+sh_tests = []
+# --- CLI and external readers ---
+# (shell tests go here)
+
+foreach t : sh_tests
+  test(t[0], find_program(t[0] + '.sh'), suite: t[1], env: test_env, timeout: t[2],
+    workdir: meson.current_build_dir())
+endforeach

@@ -1,0 +1,12 @@
+# worker: the renderer library (scene loading, Embree BVH, path tracer) and,
+# later, the converge-worker daemon.
+worker_inc = include_directories('.')
+render_lib = static_library('cv_render',
+  'scene.c', 'scene_builtin.c', 'scene_obj.c', 'scene_gltf.c', 'gltf_json.c', 'gltf_data.c',
+  'gltf_material.c', 'texture.c',
+  'environment.c', 'lights.c', 'bvh.c', 'shading.c', 'bsdf.c', 'integrator.c', 'render.c',
+  include_directories: worker_inc,
+  dependencies: [proto_dep, image_dep, embree_dep, jansson_dep, png_dep, jpeg_dep,
+                 threads_dep, m_dep])
+render_dep = declare_dependency(link_with: render_lib, include_directories: worker_inc,
+  dependencies: [proto_dep, image_dep, embree_dep, threads_dep, m_dep])

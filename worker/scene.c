@@ -1,0 +1,305 @@
+/* scene.c: the scene's life cycle: construction helpers for the loaders,
+ * validation and finalisation (bounds, default camera and environment, light
+ * table, BVH), loading by file type, and release. */
+#include "scene.h"
+
+#include "bvh.h"
+#include "environment.h"
+#include "lights.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include <strings.h>
+
+void cv__material_default(cv_material *m) {
+  memset(m, 0, sizeof *m);
+  snprintf(m->name, sizeof m->name, "default");
+  m->base_color = v3s(0.8f);
+  m->base_color_tex = cv__texture_ref_none();
+  m->metallic = 0.0f;
+  m->roughness = 1.0f;
+  m->metal_rough_tex = cv__texture_ref_none();
+  m->specular = 0.0f;
+  m->normal_tex = cv__texture_ref_none();
+  m->normal_scale = 1.0f;
+  m->emission_tex = cv__texture_ref_none();
+  m->transmission_tex = cv__texture_ref_none();
+  m->ior = 1.5f;
+}
+
+cv_texture_ref cv__texture_ref_none(void) {
+  cv_texture_ref r = {.texture = -1, .uv_transform = {1, 0, 0, 0, 1, 0}};
+  return r;
+}
+
+/* Grows *array (of elem_size items, *cap slots) to hold one more item. */
+static int grow(void **array, uint32_t *cap, uint32_t count, size_t elem_size, uint32_t limit) {
+  if (count >= limit) return CV_ELIMIT;
+  if (count < *cap) return CV_OK;
+  uint32_t new_cap = *cap ? *cap * 2 : 8;
+  if (new_cap > limit) new_cap = limit;
+  void *p = realloc(*array, (size_t)new_cap * elem_size);
+  if (!p) return CV_ENOMEM;
+  *array = p;
+  *cap = new_cap;
+  return CV_OK;
+}
+
+int64_t cv__scene_add_material(cv_scene *s, const cv_material *m) {
+  int rc = grow((void **)&s->materials, &s->cap_materials, s->num_materials, sizeof *m,
+                CV_SCENE_MAX_MATERIALS);
+  if (rc) return rc;
+  s->materials[s->num_materials] = *m;
+  return s->num_materials++;
+}
+
+static void mesh_free(cv_mesh *mesh) {
+  free(mesh->positions);
+  free(mesh->normals);
+  free(mesh->uvs);
+  free(mesh->indices);
+  memset(mesh, 0, sizeof *mesh);
+}
+
+int64_t cv__scene_add_mesh(cv_scene *s, cv_mesh *mesh) {
+  int rc = grow((void **)&s->meshes, &s->cap_meshes, s->num_meshes, sizeof *mesh,
+                CV_SCENE_MAX_MATERIALS * 16u);
+  if (rc) {
+    mesh_free(mesh);
+    return rc;
+  }
+  mesh->first_emitter = -1;
+  s->meshes[s->num_meshes] = *mesh;
+  memset(mesh, 0, sizeof *mesh);
+  return s->num_meshes++;
+}
+
+int64_t cv__scene_add_texture(cv_scene *s, cv_texture *tex) {
+  int rc = grow((void **)&s->textures, &s->cap_textures, s->num_textures, sizeof *tex,
+                CV_SCENE_MAX_TEXTURES);
+  if (rc) {
+    cv__texture_free(tex);
+    return rc;
+  }
+  cv__texture_compute_average(tex);
+  s->textures[s->num_textures] = *tex;
+  memset(tex, 0, sizeof *tex);
+  return s->num_textures++;
+}
+
+int64_t cv__scene_add_light(cv_scene *s, const cv_punctual_light *light) {
+  int rc = grow((void **)&s->lights, &s->cap_lights, s->num_lights, sizeof *light,
+                CV_SCENE_MAX_LIGHTS);
+  if (rc) return rc;
+  s->lights[s->num_lights] = *light;
+  return s->num_lights++;
+}
+
+cv_scene *cv__scene_new(const char *source) {
+  cv_scene *s = calloc(1, sizeof *s);
+  if (!s) return NULL;
+  snprintf(s->source, sizeof s->source, "%s", source ? source : "");
+  return s;
+}
+
+void cv_scene_free(cv_scene *s) {
+  if (!s) return;
+  cv__bvh_free(s->bvh);
+  cv__light_table_free(s->light_table);
+  cv__environment_free(s->environment);
+  for (uint32_t i = 0; i < s->num_meshes; i++) mesh_free(&s->meshes[i]);
+  for (uint32_t i = 0; i < s->num_textures; i++) cv__texture_free(&s->textures[i]);
+  free(s->meshes);
+  free(s->materials);
+  free(s->textures);
+  free(s->lights);
+  free(s->cameras);
+  free(s);
+}
+
+void cv_scene_options_default(cv_scene_options *opt) {
+  memset(opt, 0, sizeof *opt);
+  opt->environment = CV_ENV_AUTO;
+  opt->env_color[0] = opt->env_color[1] = opt->env_color[2] = 1.0f;
+}
+
+static int texture_ref_valid(const cv_scene *s, const cv_texture_ref *r) {
+  return r->texture == -1 || (r->texture >= 0 && (uint32_t)r->texture < s->num_textures);
+}
+
+/* Loaders check their input, but the scene is the renderer's contract: check
+ * again here so no loader bug can send the integrator out of bounds. */
+static int validate(cv_scene *s, cv_error *err) {
+  uint64_t triangles = 0;
+  for (uint32_t i = 0; i < s->num_materials; i++) {
+    const cv_material *m = &s->materials[i];
+    if (!texture_ref_valid(s, &m->base_color_tex) || !texture_ref_valid(s, &m->metal_rough_tex) ||
+        !texture_ref_valid(s, &m->normal_tex) || !texture_ref_valid(s, &m->emission_tex) ||
+        !texture_ref_valid(s, &m->transmission_tex))
+      return cv_error_set(err, CV_EPARSE, s->source, 0, "material '%s' uses a missing texture",
+                          m->name);
+    if (!v3_is_finite(m->base_color) || !v3_is_finite(m->emission) || !isfinite(m->ior) ||
+        m->emission.x < 0 || m->emission.y < 0 || m->emission.z < 0)
+      return cv_error_set(err, CV_EPARSE, s->source, 0,
+                          "material '%s' has a non-finite or negative colour", m->name);
+  }
+  for (uint32_t i = 0; i < s->num_meshes; i++) {
+    const cv_mesh *mesh = &s->meshes[i];
+    if (mesh->material >= s->num_materials)
+      return cv_error_set(err, CV_EPARSE, s->source, 0, "mesh %u uses missing material %u", i,
+                          mesh->material);
+    for (uint64_t k = 0; k < (uint64_t)mesh->num_triangles * 3; k++)
+      if (mesh->indices[k] >= mesh->num_vertices)
+        return cv_error_set(err, CV_EPARSE, s->source, 0,
+                            "mesh %u: vertex index %u out of range (%u vertices)", i,
+                            mesh->indices[k], mesh->num_vertices);
+    for (uint64_t k = 0; k < (uint64_t)mesh->num_vertices * 3; k++)
+      if (!isfinite(mesh->positions[k]))
+        return cv_error_set(err, CV_EPARSE, s->source, 0, "mesh %u: vertex %llu is not finite", i,
+                            (unsigned long long)(k / 3));
+    triangles += mesh->num_triangles;
+  }
+  if (triangles > CV_SCENE_MAX_TRIANGLES)
+    return cv_error_set(err, CV_ELIMIT, s->source, 0, "%llu triangles exceed the limit of %u",
+                        (unsigned long long)triangles, CV_SCENE_MAX_TRIANGLES);
+  for (uint32_t i = 0; i < s->num_lights; i++) {
+    const cv_punctual_light *l = &s->lights[i];
+    if (!v3_is_finite(l->position) || !v3_is_finite(l->direction) || !v3_is_finite(l->intensity))
+      return cv_error_set(err, CV_EPARSE, s->source, 0, "light %u is not finite", i);
+  }
+  if (triangles == 0)
+    return cv_error_set(err, CV_EPARSE, s->source, 0, "the scene has no triangles");
+  return CV_OK;
+}
+
+static void compute_bounds(cv_scene *s) {
+  cv_vec3 lo = v3s(INFINITY), hi = v3s(-INFINITY);
+  for (uint32_t i = 0; i < s->num_meshes; i++) {
+    const cv_mesh *mesh = &s->meshes[i];
+    for (uint32_t v = 0; v < mesh->num_vertices; v++) {
+      const float *p = &mesh->positions[3 * (size_t)v];
+      lo = v3_min(lo, v3(p[0], p[1], p[2]));
+      hi = v3_max(hi, v3(p[0], p[1], p[2]));
+    }
+  }
+  s->bounds_min = lo;
+  s->bounds_max = hi;
+}
+
+/* Frames the bounding sphere from +Z (glTF's "front"), looking down -Z. */
+static void default_camera(const cv_scene *s, cv_camera *c) {
+  cv_vec3 center = v3_scale(v3_add(s->bounds_min, s->bounds_max), 0.5f);
+  float radius = 0.5f * v3_length(v3_sub(s->bounds_max, s->bounds_min));
+  if (!(radius > 0.0f)) radius = 1.0f;
+  const float vfov = 39.3f;
+  float distance = radius / sinf(0.5f * vfov * CV_PI / 180.0f);
+  c->position[0] = center.x;
+  c->position[1] = center.y;
+  c->position[2] = center.z + distance;
+  c->forward[0] = 0.0f;
+  c->forward[1] = 0.0f;
+  c->forward[2] = -1.0f;
+  c->up[0] = 0.0f;
+  c->up[1] = 1.0f;
+  c->up[2] = 0.0f;
+  c->vfov_degrees = vfov;
+}
+
+static int camera_valid(const cv_camera *c) {
+  cv_vec3 f = v3(c->forward[0], c->forward[1], c->forward[2]);
+  cv_vec3 u = v3(c->up[0], c->up[1], c->up[2]);
+  cv_vec3 p = v3(c->position[0], c->position[1], c->position[2]);
+  return v3_is_finite(p) && v3_is_finite(f) && v3_is_finite(u) && v3_length(f) > 0.0f &&
+         v3_length(v3_cross(v3_normalize(f), v3_normalize(u))) > 1e-4f &&
+         c->vfov_degrees > 0.0f && c->vfov_degrees < 180.0f;
+}
+
+static int choose_camera(cv_scene *s, const cv_scene_options *opt, cv_error *err) {
+  if (opt->camera_index < 0 || (opt->camera_index > 0 && (uint32_t)opt->camera_index >= s->num_cameras))
+    return cv_error_set(err, CV_EINVAL, s->source, 0, "camera %d requested, the scene has %u",
+                        opt->camera_index, s->num_cameras);
+  if (s->num_cameras > 0) {
+    s->camera = s->cameras[opt->camera_index];
+    s->has_camera = 1;
+  }
+  if (!s->has_camera || !camera_valid(&s->camera)) {
+    default_camera(s, &s->camera);
+    s->has_camera = 1;
+  }
+  return CV_OK;
+}
+
+int cv__scene_finalize(cv_scene *s, const cv_scene_options *opt, cv_error *err) {
+  int rc = validate(s, err);
+  if (rc) return rc;
+  compute_bounds(s);
+  if ((rc = choose_camera(s, opt, err))) return rc;
+  if ((rc = cv__environment_setup(s, opt, err))) return rc;
+  if ((rc = cv__light_table_build(s, &s->light_table, err))) return rc;
+  return cv__bvh_build(s, opt->embree_threads, &s->bvh, err);
+}
+
+static int has_suffix(const char *s, const char *suffix) {
+  size_t n = strlen(s), k = strlen(suffix);
+  return n >= k && strcasecmp(s + n - k, suffix) == 0;
+}
+
+int cv_scene_load(const char *path_or_name, const cv_scene_options *opt, cv_scene **out,
+                  cv_error *err) {
+  *out = NULL;
+  cv_scene_options defaults;
+  if (!opt) {
+    cv_scene_options_default(&defaults);
+    opt = &defaults;
+  }
+  const char *what = (path_or_name && *path_or_name) ? path_or_name : "cornell-box";
+  cv_scene *s = cv__scene_new(what);
+  if (!s) return cv_error_set(err, CV_ENOMEM, what, 0, "out of memory");
+  int rc;
+  if (has_suffix(what, ".obj"))
+    rc = cv__load_obj(s, what, err);
+  else if (has_suffix(what, ".gltf") || has_suffix(what, ".glb"))
+    rc = cv__load_gltf(s, what, err);
+  else if (strchr(what, '/') || strchr(what, '.'))
+    rc = cv_error_set(err, CV_EUNSUPPORTED, what, 0,
+                      "unknown scene type (expected .obj, .gltf, .glb or a built-in name)");
+  else
+    rc = cv__load_builtin(s, what, err);
+  if (rc == CV_OK) rc = cv__scene_finalize(s, opt, err);
+  if (rc) {
+    cv_scene_free(s);
+    return rc;
+  }
+  *out = s;
+  return CV_OK;
+}
+
+void cv_scene_camera(const cv_scene *s, cv_camera *out) { *out = s->camera; }
+
+int cv_scene_set_camera(cv_scene *s, const cv_camera *camera, cv_error *err) {
+  if (!camera_valid(camera))
+    return cv_error_set(err, CV_EINVAL, NULL, 0,
+                        "degenerate camera (zero or non-finite forward, up parallel to forward, "
+                        "or field of view outside (0, 180) degrees)");
+  s->camera = *camera;
+  s->has_camera = 1;
+  return CV_OK;
+}
+
+void cv_scene_get_info(const cv_scene *s, cv_scene_info *info) {
+  memset(info, 0, sizeof *info);
+  for (uint32_t i = 0; i < s->num_meshes; i++) info->triangles += s->meshes[i].num_triangles;
+  info->meshes = s->num_meshes;
+  info->materials = s->num_materials;
+  info->textures = s->num_textures;
+  info->punctual_lights = s->num_lights;
+  info->emissive_triangles = cv__light_table_emissive_triangles(s->light_table);
+  info->has_environment = s->environment != NULL;
+  info->bounds_min[0] = s->bounds_min.x;
+  info->bounds_min[1] = s->bounds_min.y;
+  info->bounds_min[2] = s->bounds_min.z;
+  info->bounds_max[0] = s->bounds_max.x;
+  info->bounds_max[1] = s->bounds_max.y;
+  info->bounds_max[2] = s->bounds_max.z;
+}
