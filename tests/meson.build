@@ -10,6 +10,11 @@ test_env.set('CV_CONVERGE', converge_exe.full_path())
 test_env.set('UBSAN_OPTIONS', 'print_stacktrace=1:halt_on_error=1')
 test_env.set('ASAN_OPTIONS', 'detect_leaks=1:abort_on_error=0')
 
+# Small scenes built in code (spheres, planes) for the renderer tests.
+fixtures_lib = static_library('cv_test_fixtures', 'scene_fixtures.c',
+  include_directories: test_inc, dependencies: [render_dep])
+fixtures_dep = declare_dependency(link_with: fixtures_lib)
+
 # C unit tests: [name, suite, extra dependencies, timeout seconds]
 c_tests = []
 
@@ -17,20 +22,29 @@ c_tests = []
 c_tests += [['test_moments', 'unit', [], 30]]
 
 # --- renderer core (worker/: integrator, BSDF, lights, environment) ---
-# (renderer-core tests go here)
+c_tests += [['test_bsdf', 'unit', [], 60]]
+c_tests += [['test_determinism', 'unit', [], 60]]
+c_tests += [['test_furnace', 'accuracy', [], 120]]
+c_tests += [['test_analytic', 'accuracy', [], 120]]
+c_tests += [['test_strategies', 'accuracy', [], 240]]
 
 # --- OBJ/MTL and textures (worker/scene_obj.c, worker/texture.c) ---
 # (OBJ tests go here)
 
 # --- glTF (worker/scene_gltf.c) ---
+c_tests += [['test_gltf_loader', 'unit', [], 60]]
 # (glTF tests go here)
 
 # --- image files (image/) ---
-# (image tests go here)
+c_tests += [['test_exr_file', 'unit', [], 30]]
+c_tests += [['test_hdr_file', 'unit', [], 30]]
+# Writes a known-values EXR in the renderer's layout for test_exr_readers.sh.
+exr_fixture_exe = executable('exr_fixture', 'exr_fixture.c', dependencies: [image_dep])
+test_env.set('CV_EXR_FIXTURE', exr_fixture_exe.full_path())
 
 foreach t : c_tests
   exe = executable(t[0], t[0] + '.c', include_directories: test_inc,
-    dependencies: [render_dep, image_dep] + t[2])
+    dependencies: [render_dep, image_dep, fixtures_dep] + t[2])
   test(t[0], exe, suite: t[1], env: test_env, timeout: t[3],
     workdir: meson.current_build_dir())
 endforeach
@@ -38,6 +52,7 @@ endforeach
 # Shell tests (the CLI and external readers): [name, suite, timeout seconds]
 sh_tests = []
 # --- CLI and external readers ---
+sh_tests += [['test_exr_readers', 'integration', 60]]
 # (shell tests go here)
 
 foreach t : sh_tests

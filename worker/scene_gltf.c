@@ -590,9 +590,11 @@ static int visit_node(cv__gltf *g, walk *w, int64_t index, const mat4 *parent, i
     return rc;
   json_t *ext = json_object_get(node, "extensions");
   json_t *lp = json_is_object(ext) ? json_object_get(ext, "KHR_lights_punctual") : NULL;
-  if (json_is_object(lp) &&
-      (rc = cv__gltf_get_index(g, lp, "light", g->n_lights, what, &light)))
-    return rc;
+  if (json_is_object(lp)) {
+    char sub[96];
+    snprintf(sub, sizeof sub, "%s.extensions.KHR_lights_punctual", what);
+    if ((rc = cv__gltf_get_index(g, lp, "light", g->n_lights, sub, &light))) return rc;
+  }
   if (mesh >= 0 && (rc = add_mesh_instance(g, mesh, &world))) return rc;
   if (camera >= 0 && (rc = add_camera(g, camera, &world))) return rc;
   if (light >= 0 && (rc = add_light(g, light, &world))) return rc;
@@ -620,7 +622,7 @@ static int walk_scene(cv__gltf *g) {
   int64_t scene;
   int rc;
   if ((rc = get_array(g, g->root, "scenes", &scenes, &n_scenes)) ||
-      (rc = cv__gltf_get_index(g, g->root, "scene", n_scenes, "document", &scene)))
+      (rc = cv__gltf_get_index(g, g->root, "scene", n_scenes, "the document", &scene)))
     return rc;
   if (scene < 0 && n_scenes > 0) scene = 0;
   walk w = {calloc(g->n_nodes ? g->n_nodes : 1, 1), 0};

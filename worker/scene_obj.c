@@ -344,7 +344,7 @@ typedef struct obj_loader {
   int max_ref_line[3];
   name_table mtl_names;
   mtl_entry *mtls;
-  size_t cap_mtls;
+  size_t n_mtls, cap_mtls; /* n_mtls: initialised entries */
   char **mtl_files;
   size_t n_mtl_files;
   tex_entry *texs;
@@ -366,7 +366,7 @@ static void loader_free(obj_loader *L) {
   free(L->poly);
   names_free(&L->used);
   free(L->used_line);
-  for (size_t i = 0; i < L->mtl_names.count; i++) mtl_entry_free(&L->mtls[i]);
+  for (size_t i = 0; i < L->n_mtls; i++) mtl_entry_free(&L->mtls[i]);
   free(L->mtls);
   names_free(&L->mtl_names);
   for (size_t i = 0; i < L->n_mtl_files; i++) free(L->mtl_files[i]);
@@ -536,6 +536,7 @@ static int parse_mtl(obj_loader *L, const char *mtl_path, int obj_line) {
       /* A later definition of the same name replaces the earlier one. */
       if ((size_t)idx < before) mtl_entry_free(cur);
       mtl_entry_init(cur, mtl_path, line);
+      if ((size_t)idx >= L->n_mtls) L->n_mtls = (size_t)idx + 1;
       continue;
     }
     if (!cur) continue; /* statements before the first newmtl have no owner */
@@ -1100,41 +1101,43 @@ static int build_scene(obj_loader *L) {
 
 /* --- .ecs sidecar -------------------------------------------------------- */
 
+/* Embree reads a .ecs file as more command-line words, so options and their
+ * arguments may span lines. Tokens are copied out; the buffer is untouched. */
 typedef struct ecs_reader {
-  char *buf;
-  char *p;
-  int line;
-  int tok_line;
+  const char *p;
+  int line;     /* line of the read position */
+  int tok_line; /* line of the last token */
+  char tok[128];
 } ecs_reader;
 
-static char *ecs_token(ecs_reader *r) {
+static int ecs_space(char c) { return is_space(c) || c == '\n' || c == '\r'; }
+
+/* The next token in r->tok, or NULL at the end. */
+static const char *ecs_token(ecs_reader *r) {
   for (;;) {
-    while (is_space(*r->p) || *r->p == '\n' || *r->p == '\r') {
+    while (ecs_space(*r->p)) {
       if (*r->p == '\n') r->line++;
       r->p++;
     }
-    if (*r->p == '#') {
-      while (*r->p && *r->p != '\n') r->p++;
-      continue;
-    }
-    break;
+    if (*r->p != '#') break;
+    while (*r->p && *r->p != '\n') r->p++;
   }
   if (!*r->p) return NULL;
-  char *s = r->p;
+  const char *s = r->p;
+  while (*r->p && !ecs_space(*r->p)) r->p++;
+  size_t n = (size_t)(r->p - s);
+  if (n >= sizeof r->tok) n = sizeof r->tok - 1; /* too long to be a number or option */
+  memcpy(r->tok, s, n);
+  r->tok[n] = 0;
   r->tok_line = r->line;
-  while (*r->p && !is_space(*r->p) && *r->p != '\n' && *r->p != '\r') r->p++;
-  if (*r->p) {
-    if (*r->p == '\n') r->line++;
-    *r->p++ = 0;
-  }
-  return s;
+  return r->tok;
 }
 
 static int ecs_numbers(ecs_reader *r, const char *path, const char *opt, int n, float *out,
                        cv_error *err) {
   int line = r->tok_line;
   for (int i = 0; i < n; i++) {
-    char *tok = ecs_token(r);
+    const char *tok = ecs_token(r);
     if (!tok)
       return cv_error_set(err, CV_EPARSE, path, line, "%s needs %d numbers, got %d", opt, n, i);
     int rc = parse_float_token(tok, &out[i], path, r->tok_line, opt, err);
@@ -1161,46 +1164,46 @@ static int load_ecs(cv_scene *s, const char *obj_path, cv_error *err) {
     free(path);
     return rc;
   }
-  ecs_reader r = {0};
-  r.line = 1;
-  r.buf = malloc(ECS_MAX_BYTES + 1);
-  size_t got = r.buf ? fread(r.buf, 1, ECS_MAX_BYTES + 1, f) : 0;
+  char *buf = malloc(ECS_MAX_BYTES + 1);
+  size_t got = buf ? fread(buf, 1, ECS_MAX_BYTES + 1, f) : 0;
   int read_error = ferror(f);
   fclose(f);
   int rc = 0;
-  if (!r.buf) rc = cv_error_set(err, CV_ENOMEM, path, 0, "out of memory");
+  if (!buf) rc = cv_error_set(err, CV_ENOMEM, path, 0, "out of memory");
   else if (read_error) rc = cv_error_set(err, CV_EIO, path, 0, "read error");
   else if (got > ECS_MAX_BYTES)
     rc = cv_error_set(err, CV_ELIMIT, path, 0, "larger than %u bytes", ECS_MAX_BYTES);
-  else if (memchr(r.buf, 0, got))
+  else if (memchr(buf, 0, got))
     rc = cv_error_set(err, CV_EPARSE, path, 0, "NUL byte in the file: not a text file");
   if (rc) {
-    free(r.buf);
+    free(buf);
     free(path);
     return rc;
   }
-  r.buf[got] = 0;
-  r.p = r.buf;
+  buf[got] = 0;
+  ecs_reader r = {.p = buf, .line = 1};
   /* Embree's default camera, for options the file leaves out. */
   float vp[3] = {0.0001f, 0.0001f, -3.0f}, vi[3] = {0, 0, 0}, vu[3] = {0, 1, 0}, fov = 90.0f;
   int has_camera = 0, camera_line = 0;
-  char *tok;
+  const char *tok;
+  char opt[sizeof r.tok];
   while (!rc && (tok = ecs_token(&r))) {
     int line = r.tok_line;
-    if (!strcmp(tok, "-vp") || !strcmp(tok, "-vi") || !strcmp(tok, "-vu")) {
-      float *dst = tok[2] == 'p' ? vp : tok[2] == 'i' ? vi : vu;
-      rc = ecs_numbers(&r, path, tok, 3, dst, err);
+    memcpy(opt, tok, sizeof opt);
+    if (!strcmp(opt, "-vp") || !strcmp(opt, "-vi") || !strcmp(opt, "-vu")) {
+      float *dst = opt[2] == 'p' ? vp : opt[2] == 'i' ? vi : vu;
+      rc = ecs_numbers(&r, path, opt, 3, dst, err);
       has_camera = 1;
       camera_line = line;
-    } else if (!strcmp(tok, "-fov")) {
-      rc = ecs_numbers(&r, path, tok, 1, &fov, err);
+    } else if (!strcmp(opt, "-fov")) {
+      rc = ecs_numbers(&r, path, opt, 1, &fov, err);
       if (!rc && !(fov > 0.0f && fov < 180.0f))
         rc = cv_error_set(err, CV_EPARSE, path, line, "-fov %g is not in (0, 180) degrees", fov);
       has_camera = 1;
       camera_line = line;
-    } else if (!strcmp(tok, "-pointlight")) {
+    } else if (!strcmp(opt, "-pointlight")) {
       float v[6];
-      rc = ecs_numbers(&r, path, tok, 6, v, err);
+      rc = ecs_numbers(&r, path, opt, 6, v, err);
       if (!rc && (v[3] < 0 || v[4] < 0 || v[5] < 0))
         rc = cv_error_set(err, CV_EPARSE, path, line, "-pointlight intensity is negative");
       if (!rc) {
@@ -1214,23 +1217,15 @@ static int load_ecs(cv_scene *s, const char *obj_path, cv_error *err) {
         int64_t li = cv__scene_add_light(s, &light);
         if (li < 0) rc = cv_error_set(err, (int)li, path, line, "cannot add the point light");
       }
-    } else if (!strcmp(tok, "-i")) {
+    } else if (!strcmp(opt, "-i")) {
       ecs_token(&r); /* the model file: we are loading it already */
-    } else if (tok[0] == '-') {
-      /* Unknown option: skip it and its numeric arguments. */
-      char *save = r.p;
-      int save_line = r.line;
-      char *arg;
-      while ((arg = ecs_token(&r)) && is_number_token(arg)) {
-        save = r.p;
-        save_line = r.line;
-      }
-      if (arg) { /* give the non-number back (restore its terminator) */
-        arg[strlen(arg)] = r.p > arg + strlen(arg) ? ' ' : 0;
-        r.p = arg;
-        r.line = r.tok_line;
-        (void)save;
-        (void)save_line;
+    } else if (opt[0] == '-') {
+      /* Unknown option: skip its numeric arguments. */
+      for (;;) {
+        ecs_reader peek = r;
+        const char *arg = ecs_token(&peek);
+        if (!arg || !is_number_token(arg)) break;
+        r = peek;
       }
     }
   }
@@ -1249,7 +1244,7 @@ static int load_ecs(cv_scene *s, const char *obj_path, cv_error *err) {
       s->has_camera = 1;
     }
   }
-  free(r.buf);
+  free(buf);
   free(path);
   return rc;
 }
