@@ -6,7 +6,8 @@ project('converge', 'c',
                     'buildtype=release', 'b_ndebug=if-release'])
 
 cc = meson.get_compiler('c')
-add_project_arguments('-D_GNU_SOURCE', language: 'c')
+# Math functions never report through errno here, so let sqrtf inline.
+add_project_arguments('-D_GNU_SOURCE', '-fno-math-errno', language: 'c')
 
 m_dep = cc.find_library('m')
 threads_dep = dependency('threads')

@@ -149,7 +149,7 @@ static int parse_args(int argc, char **argv, render_args *a) {
   optind = 1;
   opterr = 0;
   int c;
-  while ((c = getopt_long(argc, argv, "+o:qh", options, NULL)) != -1) {
+  while ((c = getopt_long(argc, argv, "o:qh", options, NULL)) != -1) {
     switch (c) {
     case OPT_SPP:
       if (parse_int("--spp", optarg, 1, MAX_SPP, &a->spp)) return 2;

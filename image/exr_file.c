@@ -244,6 +244,24 @@ static int write_part(exr_context_t ctxt, exr_io *io, const cv_image *img, cv_er
   return status;
 }
 
+/* Makes a rename durable: fsyncs the directory holding `path` (modified in
+ * place). Best effort: the file itself is already complete and synced. */
+static void sync_directory(char *path) {
+  char *slash = strrchr(path, '/');
+  const char *dir = ".";
+  if (slash == path) {
+    dir = "/";
+  } else if (slash) {
+    *slash = '\0';
+    dir = path;
+  }
+  int fd = open(dir, O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (fd >= 0) {
+    (void)fsync(fd);
+    close(fd);
+  }
+}
+
 int cv_exr_write(const char *path, const cv_image *img, cv_error *err) {
   if (!path || !path[0]) return cv_error_set(err, CV_EINVAL, NULL, 0, "EXR write: no path");
   int status = check_image(path, img, err);
@@ -288,6 +306,7 @@ int cv_exr_write(const char *path, const cv_image *img, cv_error *err) {
     status = cv_error_set(err, CV_EIO, path, 0, "EXR write: cannot rename %s into place: %s",
                           tmp, strerror(errno));
   if (status != CV_OK) unlink(tmp);
+  if (status == CV_OK) sync_directory(tmp);
   free(tmp);
   return status;
 }

@@ -32,9 +32,9 @@ void cv_moments_free(cv_moments *m) {
   m->width = m->height = 0;
 }
 
-static void welford_update(double *mean, double *m2, double x, double n) {
+static void welford_update(double *mean, double *m2, double x, double inv_n) {
   double delta = x - *mean;
-  *mean += delta / n;
+  *mean += delta * inv_n;
   *m2 += delta * (x - *mean);
 }
 
@@ -45,10 +45,10 @@ int cv_pixel_add_sample(cv_pixel_moments *p, const double rgb[3],
   for (int f = 0; f < CV_FEATURE_COUNT; f++)
     if (!isfinite(features[f])) goto reject;
   p->n++;
-  double n = (double)p->n;
-  for (int c = 0; c < 3; c++) welford_update(&p->mean[c], &p->m2[c], rgb[c], n);
+  double inv_n = 1.0 / (double)p->n;
+  for (int c = 0; c < 3; c++) welford_update(&p->mean[c], &p->m2[c], rgb[c], inv_n);
   for (int f = 0; f < CV_FEATURE_COUNT; f++)
-    welford_update(&p->feature_mean[f], &p->feature_m2[f], features[f], n);
+    welford_update(&p->feature_mean[f], &p->feature_m2[f], features[f], inv_n);
   return 1;
 reject:
   p->rejected++;

@@ -29,10 +29,12 @@ c_tests += [['test_analytic', 'accuracy', [], 120]]
 c_tests += [['test_strategies', 'accuracy', [], 240]]
 
 # --- OBJ/MTL and textures (worker/scene_obj.c, worker/texture.c) ---
-# (OBJ tests go here)
+c_tests += [['test_obj_loader', 'unit', [], 30]]
+c_tests += [['test_textures', 'unit', [png_dep, jpeg_dep], 30]]
 
 # --- glTF (worker/scene_gltf.c) ---
 c_tests += [['test_gltf_loader', 'unit', [], 60]]
+c_tests += [['test_obj_gltf_pair', 'accuracy', [], 120]]
 # (glTF tests go here)
 
 # --- image files (image/) ---

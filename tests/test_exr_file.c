@@ -109,6 +109,26 @@ static void test_roundtrip(void) {
   ASSERT_TRUE(cv_image_attribute_value(&back, "type") == NULL);
   cv_image_free(&back);
 
+  /* Names past EXR's classic 31 bytes (up to cv_image's 63) need the
+   * long-name flag; they round-trip too. */
+  cv_image wide;
+  ASSERT_OK(cv_image_init(&wide, 3, 2));
+  const char *long_name = "a.channel.name.well.past.thirty-one.bytes.and.under.64";
+  float *lp = cv_image_add_channel(&wide, long_name);
+  ASSERT_TRUE(lp != NULL);
+  lp[5] = 42.0f;
+  ASSERT_OK(cv_image_set_attribute(&wide, "an.attribute.name.longer.than.31.bytes", "yes"));
+  char wide_path[512];
+  path_in_tmp(wide_path, sizeof wide_path, "long_names.exr");
+  ASSERT_OK(cv_exr_write(wide_path, &wide, &err));
+  cv_image_free(&wide);
+  ASSERT_OK(cv_exr_read(wide_path, &back, &err));
+  ASSERT_TRUE(cv_image_channel_data(&back, long_name) != NULL);
+  ASSERT_TRUE(cv_image_channel_data(&back, long_name)[5] == 42.0f);
+  ASSERT_TRUE(strcmp(cv_image_attribute_value(&back, "an.attribute.name.longer.than.31.bytes"),
+                     "yes") == 0);
+  cv_image_free(&back);
+
   /* A failed write leaves the earlier file whole and no temporary behind. */
   ASSERT_OK(cv_image_set_attribute(&img, "compression", "none"));
   cv_error_clear(&err);
@@ -245,7 +265,9 @@ static void test_from_moments(void) {
 }
 
 /* The test ramp: channel c at (x, y) of the data window; exact in HALF. */
-static float ramp(int x, int y, int c) { return (float)x + 16.0f * (float)y + 0.25f * (float)c - 20.0f; }
+static float ramp(int x, int y, int c) {
+  return (float)x + 16.0f * (float)y + 0.25f * (float)c - 20.0f;
+}
 
 static void check_ramp(const cv_image *img, const char *what) {
   static const char *const rgb[] = {"R", "G", "B"};
@@ -396,7 +418,8 @@ static void test_uint_tiled_and_offsets(void) {
     path_in_tmp(path, sizeof path, t ? "uint_scan.exr" : "uint_tiled.exr");
     write_core_exr(path, cases[t].tiled, 3, "id", cases[t].dw);
     ASSERT_OK(cv_exr_read(path, &img, &err));
-    int w = cases[t].dw.max.x - cases[t].dw.min.x + 1, h = cases[t].dw.max.y - cases[t].dw.min.y + 1;
+    int w = cases[t].dw.max.x - cases[t].dw.min.x + 1;
+    int h = cases[t].dw.max.y - cases[t].dw.min.y + 1;
     ASSERT_EQ(img.width, w);
     ASSERT_EQ(img.height, h);
     ASSERT_EQ(img.num_channels, 3);

@@ -19,6 +19,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+#include <unistd.h>
 
 /* Sanitizer builds run several times slower: scale the time budgets. */
 #if defined(__SANITIZE_ADDRESS__)
@@ -319,6 +320,12 @@ static const bad_case bad_cases[] = {
     {"sparse_index_out_of_range.gltf", CV_EPARSE, "sparse"},
     {"spot_cone_bad.gltf", CV_EPARSE, "cone"},
     {"camera_bad_yfov.gltf", CV_EPARSE, "yfov"},
+    {"sampler_index_out_of_range.gltf", CV_EPARSE, "sampler = 2"},
+    {"image_index_out_of_range.gltf", CV_EPARSE, "source = 1"},
+    {"camera_index_out_of_range.gltf", CV_EPARSE, "camera = 0"},
+    {"buffer_index_out_of_range.gltf", CV_EPARSE, "buffer = 1"},
+    {"view_index_out_of_range.gltf", CV_EPARSE, "bufferView = 9"},
+    {"child_index_out_of_range.gltf", CV_EPARSE, "children[0]"},
     {"no_meshes.gltf", CV_EPARSE, "no triangle"},
     {"json_syntax.gltf", CV_EPARSE, "JSON"},
     {"not_object.gltf", CV_EPARSE, "not a JSON object"},
@@ -383,6 +390,52 @@ static void test_invalid(void) {
   cv_error_clear(&err);
   ASSERT_EQ(cv_scene_load(dir, NULL, &s, &err), CV_EIO);
   ASSERT_TRUE(strstr(err.source, "does_not_exist.glb") != NULL);
+}
+
+/* Every truncation and every single-byte corruption of binary.glb must load
+ * or fail cleanly (the sanitizer build turns any bad read into a failure). */
+static void test_mutations(void) {
+  FILE *f = fopen(data_path("valid/binary.glb"), "rb");
+  ASSERT_TRUE(f != NULL);
+  static uint8_t orig[1 << 16], work[1 << 16];
+  size_t n = fread(orig, 1, sizeof orig, f);
+  fclose(f);
+  ASSERT_TRUE(n > 100 && n < sizeof orig);
+  char tmp[] = "/tmp/cv_gltf_mutant_XXXXXX";
+  int fd = mkstemp(tmp);
+  ASSERT_TRUE(fd >= 0);
+  close(fd);
+  char path[64];
+  snprintf(path, sizeof path, "%s.glb", tmp);
+  int failures = 0, loads = 0;
+  for (size_t k = 0; k < 2 * n; k++) {
+    size_t len = n;
+    memcpy(work, orig, n);
+    if (k < n)
+      len = k; /* truncated */
+    else
+      work[k - n] ^= (uint8_t)(0x5a + k); /* one byte changed */
+    FILE *w = fopen(path, "wb");
+    ASSERT_TRUE(w != NULL);
+    ASSERT_EQ(fwrite(work, 1, len, w), len);
+    fclose(w);
+    cv_scene *s = cv__scene_new(path);
+    ASSERT_TRUE(s != NULL);
+    cv_error err;
+    cv_error_clear(&err);
+    int rc = cv__load_gltf(s, path, &err);
+    if (rc) {
+      ASSERT_TRUE(rc < 0 && err.code == rc && err.message[0]);
+      failures++;
+    } else {
+      loads++;
+    }
+    cv_scene_free(s);
+  }
+  remove(path);
+  remove(tmp);
+  ASSERT_EQ(failures + loads, (int)(2 * n));
+  ASSERT_TRUE(failures >= (int)n); /* every truncation fails: the header holds the length */
 }
 
 /* --- shared scenes --- */
@@ -510,6 +563,8 @@ int main(void) {
   test_binary_glb();
   test_no_scene();
   test_invalid();
-  if (!test_shared_scenes()) CV_SKIP("shared glTF scenes not found (CV_SHARED_SCENES); hand-made files passed");
+  test_mutations();
+  if (!test_shared_scenes())
+    CV_SKIP("shared glTF scenes not found (CV_SHARED_SCENES); the hand-made files passed");
   return 0;
 }

@@ -6,7 +6,7 @@
 #define MIN_ALPHA 1e-3f
 
 float cv__fresnel_dielectric(float cos_i, float eta) {
-  cos_i = fminf(fmaxf(cos_i, 0.0f), 1.0f);
+  cos_i = cv_minf(cv_maxf(cos_i, 0.0f), 1.0f);
   float sin2_t = (1.0f - cos_i * cos_i) / (eta * eta);
   if (sin2_t >= 1.0f) return 1.0f;
   float cos_t = sqrtf(1.0f - sin2_t);
@@ -16,7 +16,7 @@ float cv__fresnel_dielectric(float cos_i, float eta) {
 }
 
 static float schlick_weight(float cos_theta) {
-  float m = fminf(fmaxf(1.0f - cos_theta, 0.0f), 1.0f);
+  float m = cv_minf(cv_maxf(1.0f - cos_theta, 0.0f), 1.0f);
   float m2 = m * m;
   return m2 * m2 * m;
 }
@@ -50,14 +50,22 @@ void cv__bsdf_init(cv_bsdf *b, const cv_surface *surf, cv_vec3 wo) {
   b->f0_dielectric = f0 * f0;
   b->layer_weight = (1.0f - metal) * (1.0f - t) * m->specular;
   b->spec_delta = surf->roughness < SPEC_DELTA_ROUGHNESS;
-  b->alpha = fmaxf(surf->roughness * surf->roughness, MIN_ALPHA);
+  b->alpha = cv_maxf(surf->roughness * surf->roughness, MIN_ALPHA);
   b->trans_weight = (1.0f - metal) * t;
   b->trans_tint = surf->base_color;
   b->thin = m->thin_walled;
   /* A thin sheet has the same interface from both sides. */
   b->eta = (outside || b->thin) ? ior : 1.0f / ior;
 
-  float cos_o = fmaxf(v3_dot(wo, ns), 0.0f);
+  if (metal == 0.0f && t == 0.0f && m->specular == 0.0f) {
+    /* Pure Lambertian, the most common case: no Fresnel to weigh. */
+    b->diffuse = surf->base_color;
+    b->p_diffuse = 1.0f;
+    b->p_spec = b->p_trans = 0.0f;
+    b->albedo = v3_min(surf->base_color, v3s(1.0f));
+    return;
+  }
+  float cos_o = cv_maxf(v3_dot(wo, ns), 0.0f);
   float layer_f = b->layer_weight * (b->f0_dielectric + (1.0f - b->f0_dielectric) * schlick_weight(cos_o));
   b->diffuse = v3_scale(surf->base_color, (1.0f - metal) * (1.0f - t) * (1.0f - layer_f));
   cv_vec3 fo = spec_fresnel(b, cos_o);
@@ -89,7 +97,7 @@ static float ggx_d(float alpha, cv_vec3 h) {
 static float ggx_lambda(float alpha, cv_vec3 w) {
   float cos2 = w.z * w.z;
   if (cos2 <= 0.0f) return 0.0f;
-  float tan2 = fmaxf(1.0f - cos2, 0.0f) / cos2;
+  float tan2 = cv_maxf(1.0f - cos2, 0.0f) / cos2;
   return 0.5f * (-1.0f + sqrtf(1.0f + alpha * alpha * tan2));
 }
 
@@ -104,7 +112,7 @@ static cv_vec3 eval_local(const cv_bsdf *b, cv_vec3 wo, cv_vec3 wi, float *pdf) 
     float d = ggx_d(b->alpha, h);
     float lo = ggx_lambda(b->alpha, wo), li = ggx_lambda(b->alpha, wi);
     float g2 = 1.0f / (1.0f + lo + li), g1 = 1.0f / (1.0f + lo);
-    cv_vec3 fr = spec_fresnel(b, fmaxf(v3_dot(wo, h), 0.0f));
+    cv_vec3 fr = spec_fresnel(b, cv_maxf(v3_dot(wo, h), 0.0f));
     f = v3_add(f, v3_scale(fr, d * g2 / (4.0f * wo.z)));
     p += b->p_spec * g1 * d / (4.0f * wo.z);
   }
@@ -125,10 +133,10 @@ static cv_vec3 sample_ggx_vndf(float alpha, cv_vec3 wo, float u1, float u2) {
   float r = sqrtf(u1), phi = 2.0f * CV_PI * u2;
   float p1 = r * cosf(phi), p2 = r * sinf(phi);
   float s = 0.5f * (1.0f + vh.z);
-  p2 = (1.0f - s) * sqrtf(fmaxf(0.0f, 1.0f - p1 * p1)) + s * p2;
+  p2 = (1.0f - s) * sqrtf(cv_maxf(0.0f, 1.0f - p1 * p1)) + s * p2;
   cv_vec3 nh = v3_add(v3_add(v3_scale(t1, p1), v3_scale(t2, p2)),
-                      v3_scale(vh, sqrtf(fmaxf(0.0f, 1.0f - p1 * p1 - p2 * p2))));
-  return v3_normalize(v3(alpha * nh.x, alpha * nh.y, fmaxf(1e-6f, nh.z)));
+                      v3_scale(vh, sqrtf(cv_maxf(0.0f, 1.0f - p1 * p1 - p2 * p2))));
+  return v3_normalize(v3(alpha * nh.x, alpha * nh.y, cv_maxf(1e-6f, nh.z)));
 }
 
 static int sample_transmission(const cv_bsdf *b, cv_vec3 wo, float u, cv_bsdf_sample *out) {
@@ -155,7 +163,7 @@ static int sample_transmission(const cv_bsdf *b, cv_vec3 wo, float u, cv_bsdf_sa
   }
   float eta = b->eta;
   float sin2_t = (1.0f - wo.z * wo.z) / (eta * eta);
-  float cos_t = sqrtf(fmaxf(0.0f, 1.0f - sin2_t));
+  float cos_t = sqrtf(cv_maxf(0.0f, 1.0f - sin2_t));
   out->wi = v3_normalize(v3(-wo.x / eta, -wo.y / eta, -cos_t));
   /* Radiance is compressed by (n_i/n_t)^2 when it crosses into the denser medium. */
   out->weight = v3_scale(b->trans_tint, lobe / (eta * eta));
@@ -185,7 +193,7 @@ int cv__bsdf_sample(const cv_bsdf *b, cv_vec3 wo_world, float u_lobe, float u1, 
     wi = v3_sub(v3_scale(h, 2.0f * v3_dot(wo, h)), wo);
   } else if (b->p_diffuse > 0.0f) {
     float r = sqrtf(u1), phi = 2.0f * CV_PI * u2;
-    wi = v3(r * cosf(phi), r * sinf(phi), sqrtf(fmaxf(0.0f, 1.0f - u1)));
+    wi = v3(r * cosf(phi), r * sinf(phi), sqrtf(cv_maxf(0.0f, 1.0f - u1)));
   } else {
     return 0;
   }

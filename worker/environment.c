@@ -18,7 +18,7 @@ void cv__environment_free(cv_environment *env) {
 /* Direction <-> equirectangular coordinates, u across (phi), v down (theta). */
 static void dir_to_uv(cv_vec3 d, float *u, float *v) {
   float phi = atan2f(d.x, -d.z);
-  float cos_theta = fminf(fmaxf(d.y, -1.0f), 1.0f);
+  float cos_theta = cv_minf(cv_maxf(d.y, -1.0f), 1.0f);
   *u = 0.5f + phi * (0.5f * CV_INV_PI);
   *v = acosf(cos_theta) * CV_INV_PI;
 }
@@ -126,8 +126,8 @@ cv_vec3 cv__environment_sample(const cv_environment *env, float u1, float u2, cv
   float col_w = cc[x + 1] - cc[x];
   float fy = row_w > 0.0f ? (u2 - env->row_cdf[y]) / row_w : 0.5f;
   float fx = col_w > 0.0f ? (u1 - cc[x]) / col_w : 0.5f;
-  fx = fminf(fmaxf(fx, 0.0f), 0.99999f);
-  fy = fminf(fmaxf(fy, 0.0f), 0.99999f);
+  fx = cv_minf(cv_maxf(fx, 0.0f), 0.99999f);
+  fy = cv_minf(cv_maxf(fy, 0.0f), 0.99999f);
   float u = ((float)x + fx) / env->width, v = ((float)y + fy) / env->height;
   float sin_theta;
   *dir = uv_to_dir(u, v, &sin_theta);
@@ -142,7 +142,7 @@ float cv__environment_pdf(const cv_environment *env, cv_vec3 dir) {
   int x = (int)(u * env->width), y = (int)(v * env->height);
   x = x < 0 ? 0 : (x >= env->width ? env->width - 1 : x);
   y = y < 0 ? 0 : (y >= env->height ? env->height - 1 : y);
-  float sin_theta = sqrtf(fmaxf(0.0f, 1.0f - dir.y * dir.y));
+  float sin_theta = sqrtf(cv_maxf(0.0f, 1.0f - dir.y * dir.y));
   if (sin_theta <= 1e-7f) return 0.0f;
   return uv_pdf(env, x, y) / (2.0f * CV_PI * CV_PI * sin_theta);
 }
@@ -158,7 +158,7 @@ static float *make_default_sky(int width, int height) {
   for (int y = 0; y < height; y++) {
     float elevation = 1.0f - 2.0f * ((float)y + 0.5f) / (float)height; /* cos(theta) */
     cv_vec3 c = elevation >= 0.0f ? v3_lerp(horizon, zenith, sqrtf(elevation))
-                                  : v3_lerp(horizon, ground, fminf(1.0f, -elevation * 8.0f));
+                                  : v3_lerp(horizon, ground, cv_minf(1.0f, -elevation * 8.0f));
     for (int x = 0; x < width; x++) memcpy(&rgb[3 * ((size_t)y * width + x)], &c, sizeof c);
   }
   return rgb;

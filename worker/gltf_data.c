@@ -347,7 +347,8 @@ static double read_component(const uint8_t *p, int type, int normalized) {
 }
 
 /* Writes element bytes `src` (ncomp components) to float or uint32 output. */
-static void store_element(const acc_info *a, const uint8_t *src, void *out, size_t i, int as_index) {
+static void store_element(const acc_info *a, const uint8_t *src, void *out, size_t i,
+                          int as_index) {
   if (as_index) {
     ((uint32_t *)out)[i] = (uint32_t)read_component(src, a->comp_type, 0);
     return;
@@ -438,7 +439,8 @@ static int accessor_decode(cv__gltf *g, int64_t acc, int ncomp, int as_index, co
     if (!as_index && a.comp_type == GLTF_FLOAT && a.stride == a.elem_size)
       memcpy(data, a.base, (size_t)a.count * a.elem_size);
     else
-      for (size_t i = 0; i < a.count; i++) store_element(&a, a.base + i * a.stride, data, i, as_index);
+      for (size_t i = 0; i < a.count; i++)
+        store_element(&a, a.base + i * a.stride, data, i, as_index);
   }
   if (a.sparse && (rc = apply_sparse(g, &a, data, as_index))) {
     free(data);

@@ -52,9 +52,9 @@ typedef struct cv__gltf {
 
   /* Top-level arrays (borrowed; NULL when absent) and their sizes. */
   json_t *buffers, *views, *accessors, *meshes, *nodes, *materials, *textures, *images,
-      *cameras, *lights;
+      *samplers, *cameras, *lights;
   size_t n_buffers, n_views, n_accessors, n_meshes, n_nodes, n_materials, n_textures,
-      n_images, n_cameras, n_lights;
+      n_images, n_samplers, n_cameras, n_lights;
 
   cv__gltf_buffer *buf;    /* owned, n_buffers slots, loaded on first use */
   uint32_t *material_map;  /* owned: glTF material -> scene material */

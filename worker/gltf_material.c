@@ -119,8 +119,10 @@ static int texture_ref(cv__gltf *g, json_t *info, int srgb, const char *what,
   snprintf(tname, sizeof tname, "textures[%lld]", (long long)index);
   json_t *tex;
   if ((rc = cv__gltf_item(g, g->textures, (size_t)index, tname, &tex))) return rc;
-  int64_t source;
-  if ((rc = cv__gltf_get_index(g, tex, "source", g->n_images, tname, &source))) return rc;
+  int64_t source, sampler;
+  if ((rc = cv__gltf_get_index(g, tex, "source", g->n_images, tname, &source)) ||
+      (rc = cv__gltf_get_index(g, tex, "sampler", g->n_samplers, tname, &sampler)))
+    return rc;
   if (source < 0) {
     /* KHR_texture_basisu / EXT_texture_webp put their source in extensions. */
     cv__gltf_warn(g, CV_GLTF_WARN_NO_SOURCE,
@@ -267,7 +269,8 @@ static int load_material(cv__gltf *g, size_t index, cv_material *m) {
   json_t *ext = json_object_get(obj, "extensions");
   if (json_is_object(ext) && (rc = material_extensions(g, ext, what, m, &strength, &thickness)))
     return rc;
-  m->emission = v3((float)fmax(emissive[0], 0.0) * strength, (float)fmax(emissive[1], 0.0) * strength,
+  m->emission = v3((float)fmax(emissive[0], 0.0) * strength,
+                   (float)fmax(emissive[1], 0.0) * strength,
                    (float)fmax(emissive[2], 0.0) * strength);
   /* KHR_materials_volume: without a thickness the surface is infinitely thin. */
   m->thin_walled = (m->transmission > 0.0f && !(thickness > 0.0)) ? 1 : 0;

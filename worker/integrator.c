@@ -26,7 +26,7 @@ void cv__render_context_init(cv_render_context *ctx, const cv_scene *scene,
   ctx->cam_up = v3_scale(up, tan_half);
   cv_vec3 center = v3_scale(v3_add(scene->bounds_min, scene->bounds_max), 0.5f);
   float radius = 0.5f * v3_length(v3_sub(scene->bounds_max, scene->bounds_min));
-  float extent = fmaxf(v3_max_component(v3_max(v3_neg(scene->bounds_min), scene->bounds_max)), 0.0f);
+  float extent = cv_maxf(v3_max_component(v3_max(v3_neg(scene->bounds_min), scene->bounds_max)), 0.0f);
   /* Float spacing grows with |p| and the scene's own scale sets how close
    * surfaces may be: offset by a small fraction of both. */
   ctx->ray_epsilon = 1e-5f * (radius + extent) + 1e-30f;
@@ -152,7 +152,7 @@ void cv__trace_sample(const cv_render_context *ctx, uint32_t x, uint32_t y, uint
     prev_pdf = bs.pdf;
     prev_p = surf.p;
     if (depth >= settings->rr_start_depth) {
-      float q = fminf(v3_max_component(beta), 0.95f);
+      float q = cv_minf(v3_max_component(beta), 0.95f);
       if (!(cv__sampler_next(&rng) < q)) break;
       beta = v3_scale(beta, 1.0f / q);
     }

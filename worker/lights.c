@@ -159,7 +159,7 @@ static int sample_punctual(const cv_punctual_light *l, cv_vec3 p, cv_light_sampl
     float cos_angle = v3_dot(v3_neg(out->wi), l->direction);
     if (cos_angle <= l->cos_outer) return 0;
     if (cos_angle < l->cos_inner) {
-      float x = (cos_angle - l->cos_outer) / fmaxf(l->cos_inner - l->cos_outer, 1e-6f);
+      float x = (cos_angle - l->cos_outer) / cv_maxf(l->cos_inner - l->cos_outer, 1e-6f);
       falloff = x * x;
     }
   }

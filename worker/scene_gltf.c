@@ -142,6 +142,7 @@ static int check_document(cv__gltf *g) {
       (rc = get_array(g, g->root, "materials", &g->materials, &g->n_materials)) ||
       (rc = get_array(g, g->root, "textures", &g->textures, &g->n_textures)) ||
       (rc = get_array(g, g->root, "images", &g->images, &g->n_images)) ||
+      (rc = get_array(g, g->root, "samplers", &g->samplers, &g->n_samplers)) ||
       (rc = get_array(g, g->root, "cameras", &g->cameras, &g->n_cameras)))
     return rc;
   json_t *ext = json_object_get(g->root, "extensions");

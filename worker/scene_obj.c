@@ -11,6 +11,14 @@
  *   edges sharper than 60 degrees, and dropped again when they come out flat
  *   (every corner equals its face normal: Cornell boxes stay exact).
  * - uv.y = 1 - vt.v (scene.h's glTF convention).
+ * - Materials: Kd -> Lambertian base colour; illum 5 -> mirror (metallic,
+ *   base colour Ks, roughness 0); illum 4/6/7/9 -> clear glass (transmission
+ *   1, ior Ni, white: Tf and Kd are ignored); illum 2/3/8 with a non-zero Ks
+ *   -> a dielectric GGX layer with roughness sqrt(sqrt(2 / (Ns + 2))) (the
+ *   Ks colour itself has no slot). Ke/map_Ke emission, map_Kd base colour
+ *   (sRGB), norm normal map (linear, -bm = scale); map_Bump is a height map
+ *   and is ignored. A texture without its factor (map_Kd, no Kd) is used at
+ *   full strength.
  * - A missing or unreadable .mtl is an error (a render farm should not turn a
  *   forgotten upload into a silently grey image); a usemtl name no library
  *   defines is a warning on stderr and gets the default material.
@@ -455,9 +463,11 @@ static int parse_texture(obj_loader *L, char *p, mtl_tex *t, const char *mtl_pat
     int n = 0;
     for (int k = 0; fixed < 0 ? k < 3 : k < fixed; k++) {
       char *next = p;
-      if (!peek_token(&next, arg, sizeof arg))
+      if (!peek_token(&next, arg, sizeof arg)) {
+        if (fixed < 0 && k > 0) break; /* the file name is checked below */
         return cv_error_set(L->err, CV_EPARSE, mtl_path, line, "%s: option %s needs a value",
                             kw, opt);
+      }
       int num = is_number_token(arg);
       if (fixed < 0 && !num) break;
       p = next;
@@ -1082,7 +1092,7 @@ static int build_scene(obj_loader *L) {
     const char *name = L->used.names[slot];
     int64_t mi = name[0] ? names_find(&L->mtl_names, name) : -1;
     if (name[0] && mi < 0)
-      fprintf(stderr, "converge: warning: %s:%d: material '%s' is not defined in any mtllib; "
+      fprintf(stderr, "converge: %s:%d: warning: material '%s' is not defined in any mtllib; "
               "using the default material\n", L->path, L->used_line[slot], name);
     cv_material m;
     rc = make_material(L, name, mi >= 0 ? &L->mtls[mi] : NULL, &m);

@@ -80,13 +80,16 @@ static int triangle_tangent(const cv_mesh *mesh, uint32_t prim, cv_vec3 n, cv_ve
 void cv__surface_from_hit(const cv_scene *s, const cv_hit *hit, cv_surface *surf) {
   const cv_mesh *mesh = &s->meshes[hit->mesh];
   const cv_material *m = &s->materials[mesh->material];
-  cv_vec3 ng;
-  cv__triangle_point(mesh, hit->prim, hit->u, hit->v, &surf->p, &ng, NULL);
+  const uint32_t *idx = &mesh->indices[3 * (size_t)hit->prim];
+  float b0 = 1.0f - hit->u - hit->v;
+  surf->p = v3_add(v3_add(v3_scale(vertex3(mesh->positions, idx[0]), b0),
+                          v3_scale(vertex3(mesh->positions, idx[1]), hit->u)),
+                   v3_scale(vertex3(mesh->positions, idx[2]), hit->v));
+  /* Embree's Ng is cross(v1 - v0, v2 - v0): counter-clockwise is the front. */
+  cv_vec3 ng = v3_normalize(hit->ng);
   interpolate_uv(mesh, hit->prim, hit->u, hit->v, surf->uv);
   cv_vec3 ns = ng;
   if (mesh->normals) {
-    const uint32_t *idx = &mesh->indices[3 * (size_t)hit->prim];
-    float b0 = 1.0f - hit->u - hit->v;
     cv_vec3 n = v3_add(v3_add(v3_scale(vertex3(mesh->normals, idx[0]), b0),
                               v3_scale(vertex3(mesh->normals, idx[1]), hit->u)),
                        v3_scale(vertex3(mesh->normals, idx[2]), hit->v));
@@ -126,9 +129,9 @@ void cv__surface_from_hit(const cv_scene *s, const cv_hit *hit, cv_surface *surf
       }
     }
   }
-  surf->metallic = fminf(fmaxf(surf->metallic, 0.0f), 1.0f);
-  surf->roughness = fminf(fmaxf(surf->roughness, 0.0f), 1.0f);
-  surf->transmission = fminf(fmaxf(surf->transmission, 0.0f), 1.0f);
+  surf->metallic = cv_minf(cv_maxf(surf->metallic, 0.0f), 1.0f);
+  surf->roughness = cv_minf(cv_maxf(surf->roughness, 0.0f), 1.0f);
+  surf->transmission = cv_minf(cv_maxf(surf->transmission, 0.0f), 1.0f);
   surf->ng = ng;
   surf->ns = ns;
 }

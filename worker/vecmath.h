@@ -8,6 +8,12 @@
 #define CV_PI 3.14159265358979323846f
 #define CV_INV_PI 0.31830988618379067154f
 
+/* fminf/fmaxf honour NaN rules that cost a libm call per use; these are
+ * plain compares (a NaN argument yields b). */
+static inline float cv_minf(float a, float b) { return a < b ? a : b; }
+static inline float cv_maxf(float a, float b) { return a > b ? a : b; }
+static inline float cv_clampf(float x, float lo, float hi) { return cv_minf(cv_maxf(x, lo), hi); }
+
 typedef struct cv_vec3 {
   float x, y, z;
 } cv_vec3;
@@ -32,12 +38,12 @@ static inline cv_vec3 v3_lerp(cv_vec3 a, cv_vec3 b, float t) {
   return v3_add(v3_scale(a, 1.0f - t), v3_scale(b, t));
 }
 static inline cv_vec3 v3_min(cv_vec3 a, cv_vec3 b) {
-  return v3(fminf(a.x, b.x), fminf(a.y, b.y), fminf(a.z, b.z));
+  return v3(cv_minf(a.x, b.x), cv_minf(a.y, b.y), cv_minf(a.z, b.z));
 }
 static inline cv_vec3 v3_max(cv_vec3 a, cv_vec3 b) {
-  return v3(fmaxf(a.x, b.x), fmaxf(a.y, b.y), fmaxf(a.z, b.z));
+  return v3(cv_maxf(a.x, b.x), cv_maxf(a.y, b.y), cv_maxf(a.z, b.z));
 }
-static inline float v3_max_component(cv_vec3 a) { return fmaxf(a.x, fmaxf(a.y, a.z)); }
+static inline float v3_max_component(cv_vec3 a) { return cv_maxf(a.x, cv_maxf(a.y, a.z)); }
 static inline float v3_luminance(cv_vec3 a) { return 0.2126f * a.x + 0.7152f * a.y + 0.0722f * a.z; }
 static inline int v3_is_zero(cv_vec3 a) { return a.x == 0.0f && a.y == 0.0f && a.z == 0.0f; }
 static inline int v3_is_finite(cv_vec3 a) { return isfinite(a.x) && isfinite(a.y) && isfinite(a.z); }
