@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """compare_images.py: do renders of the same scene agree? Mean radiance on a
-few wall patches, per image, and each image's ratio to a reference.
+few wall patches, per image, and the ratios between the images.
 
   compare_images.py --image NAME=FILE [--image NAME=FILE ...] [--patch ...]
 
@@ -16,8 +16,8 @@ light, so the tutorial can render it with the light dimmed by a factor k and
 --scale NAME=k brings the image back. EXRs are read through `oiiotool --dumpdata` (openimageio-tools), so
 this needs nothing beyond the Python standard library.
 
-For each patch it prints the mean of (R+G+B)/3 per image, and for each image
-after the first its ratio to the first, with the standard error of that ratio
+For each patch it prints the mean of (R+G+B)/3 per image, and for each pair
+of images the later one's ratio to the earlier one, with the standard error of that ratio
 computed from the per-pixel differences (the scene's own variation across the
 patch cancels in a difference; what remains is the renderers' noise).
 Exit status: 0, or 1 if a ratio is off by more than --tolerance (a fraction)
@@ -117,7 +117,7 @@ def read_image(path):
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--image", action="append", required=True, metavar="NAME=FILE",
-                   help="an image; the first is the reference the ratios are to")
+                   help="an image; ratios are of later images to earlier ones")
     p.add_argument("--scale", action="append", default=[], metavar="NAME=FACTOR",
                    help="multiply image NAME by FACTOR (e.g. one rendered with a dimmer light)")
     p.add_argument("--patch", action="append", metavar="NAME,X,Y,W,H",
@@ -152,11 +152,10 @@ def main():
             t = spec.split(",")
             patches.append((t[0],) + tuple(int(v) for v in t[1:5]))
 
-    ref = images[0][0]
-    others = [img[0] for img in images[1:]]
+    pairs = [(i, j) for i in range(len(images)) for j in range(i + 1, len(images))]
     head = "%-18s %6s" % ("patch", "used")
     head += "".join(" %10s" % img[0] for img in images)
-    head += "".join(" %22s" % ("%s/%s" % (o, ref)) for o in others)
+    head += "".join(" %22s" % ("%s/%s" % (images[j][0], images[i][0])) for i, j in pairs)
     print(head)
     failed = False
     for name, x0, y0, pw, ph in patches:
@@ -171,12 +170,12 @@ def main():
         means = [sum(v) / len(v) for v in vals]
         line = "%-18s %6d" % (name, len(idx))
         line += "".join(" %10.5f" % m for m in means)
-        for j in range(1, len(images)):
-            d = [vals[j][i] - vals[0][i] for i in range(len(idx))]
+        for i, j in pairs:
+            d = [vj - vi for vi, vj in zip(vals[i], vals[j])]
             dm = sum(d) / len(d)
             var = sum((v - dm) ** 2 for v in d) / max(1, len(d) - 1)
-            se = math.sqrt(var / len(d)) / means[0] if means[0] > 0 else math.inf
-            ratio = means[j] / means[0] if means[0] > 0 else math.inf
+            se = math.sqrt(var / len(d)) / means[i] if means[i] > 0 else math.inf
+            ratio = means[j] / means[i] if means[i] > 0 else math.inf
             line += " %12.4f +- %6.4f" % (ratio, se)
             if abs(ratio - 1.0) > a.tolerance and abs(ratio - 1.0) > 3.0 * se:
                 failed = True

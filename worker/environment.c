@@ -164,13 +164,36 @@ static float *make_default_sky(int width, int height) {
   return rgb;
 }
 
-static int scene_has_emitters(const cv_scene *s) {
+/* Does the scene light itself? Punctual lights do; emissive surfaces do when
+ * they emit at least 1% of what the default sky (radiance ~1) would pour
+ * onto the scene's bounding sphere: a model whose emissive texture only
+ * marks small details (ToyCar's lamps) still gets the sky. */
+static int scene_lights_itself(const cv_scene *s) {
   if (s->num_lights > 0) return 1;
+  double emitted = 0.0;
   for (uint32_t i = 0; i < s->num_meshes; i++) {
-    const cv_material *m = &s->materials[s->meshes[i].material];
-    if (!v3_is_zero(m->emission)) return 1;
+    const cv_mesh *mesh = &s->meshes[i];
+    const cv_material *m = &s->materials[mesh->material];
+    if (v3_is_zero(m->emission)) continue;
+    cv_vec3 e = m->emission;
+    if (m->emission_tex.texture >= 0) {
+      const float *avg = s->textures[m->emission_tex.texture].average;
+      e = v3_mul(e, v3(avg[0], avg[1], avg[2]));
+    }
+    double area = 0.0;
+    for (uint32_t k = 0; k < mesh->num_triangles; k++) {
+      const uint32_t *idx = &mesh->indices[3 * (size_t)k];
+      const float *a = &mesh->positions[3 * (size_t)idx[0]], *b = &mesh->positions[3 * (size_t)idx[1]],
+                  *c = &mesh->positions[3 * (size_t)idx[2]];
+      cv_vec3 n = v3_cross(v3(b[0] - a[0], b[1] - a[1], b[2] - a[2]),
+                           v3(c[0] - a[0], c[1] - a[1], c[2] - a[2]));
+      area += 0.5 * v3_length(n);
+    }
+    emitted += 2.0 * CV_PI * v3_luminance(e) * area;
   }
-  return 0;
+  double r = 0.5 * v3_length(v3_sub(s->bounds_max, s->bounds_min));
+  double sky = CV_PI * 4.0 * CV_PI * r * r;
+  return emitted > 0.01 * sky;
 }
 
 static int has_suffix(const char *s, const char *suffix) {
@@ -214,7 +237,7 @@ int cv__environment_setup(cv_scene *s, const cv_scene_options *opt, cv_error *er
   cv_environment_kind kind = opt->environment;
   if (kind == CV_ENV_AUTO) {
     if (s->environment) return CV_OK;
-    kind = scene_has_emitters(s) ? CV_ENV_NONE : CV_ENV_SKY;
+    kind = scene_lights_itself(s) ? CV_ENV_NONE : CV_ENV_SKY;
   }
   cv__environment_free(s->environment);
   s->environment = NULL;

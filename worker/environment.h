@@ -15,8 +15,9 @@ struct cv_environment {
 };
 
 /* Sets s->environment from the options: CV_ENV_AUTO keeps a loader's
- * environment, else adds the default sky when the scene has no emitters and
- * no punctual lights. */
+ * environment, else adds the default sky when the scene does not light
+ * itself (no punctual lights; emissive surfaces emitting under 1% of what
+ * the sky would). */
 int cv__environment_setup(cv_scene *s, const cv_scene_options *opt, cv_error *err);
 
 /* Builds an environment from an equirectangular image; takes rgb. */
