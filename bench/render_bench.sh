@@ -77,6 +77,7 @@ done
 
 scene_dir=${CV_SHARED_SCENES:-$root/../shared/scenes}/embree-cornell-box
 obj=$scene_dir/cornell_box.obj
+[ -f "$obj" ] && obj=$(realpath "$obj")
 [ -f "$obj" ] || { echo "render_bench.sh: scene not found: $obj" >&2; exit 1; }
 if [ -z "$out" ]; then out=$(mktemp -d /tmp/converge-bench.XXXXXX); fi
 mkdir -p "$out"
@@ -149,8 +150,10 @@ record() { # renderer round render_s process_s note
   local rate
   rate=$(msps "$3")
   echo "$1 $2 $3 $4 $rate" >>"$results"
-  printf '%-7s round %d  render %8.3f s  %7.3f Msamples/s  process %8.3f s  %s(at +%.0f s)\n' \
-    "$1" "$2" "$3" "$rate" "$4" "${5:+$5  }" "$(elapsed "$start" "$(now)")"
+  # The 1-minute load average after the run: about 2 is this benchmark alone
+  # on the 2 cores; more means something else was running too.
+  printf '%-7s round %d  render %8.3f s  %7.3f Msamples/s  process %8.3f s  %sat +%.0f s, load %s\n' \
+    "$1" "$2" "$3" "$rate" "$4" "${5:+$5, }" "$(elapsed "$start" "$(now)")" "$(cut -d' ' -f1 /proc/loadavg)"
 }
 
 echo "converge renderer benchmark, $(date -u '+%Y-%m-%d %H:%M UTC'), $(nproc) cores"

@@ -54,6 +54,7 @@ endforeach
 # Shell tests (the CLI and external readers): [name, suite, timeout seconds]
 sh_tests = []
 # --- CLI and external readers ---
+sh_tests += [['test_cli_errors', 'integration', 120]]
 sh_tests += [['test_exr_readers', 'integration', 60]]
 # (shell tests go here)
 

@@ -79,6 +79,7 @@ int main(void) {
   cv_moments outside;
   ASSERT_OK(cv_moments_init(&outside, 6, 6, 4, 4));
   ASSERT_TRUE(cv_moments_merge(&big, &outside) < 0);
+  cv_moments_free(&outside);
   ASSERT_TRUE(cv_moments_init(&outside, 0, 0, 0, 5) < 0);
   cv_moments_free(&big);
   cv_moments_free(&small);

@@ -45,9 +45,13 @@ static double build_cdf(const double *weights, int n, float *cdf) {
 
 int cv__environment_from_image(int width, int height, float *rgb, cv_environment **out) {
   *out = NULL;
+  if (width <= 0 || height <= 0) {
+    free(rgb);
+    return CV_EINVAL;
+  }
   cv_environment *env = calloc(1, sizeof *env);
-  double *weights = malloc(sizeof(double) * (size_t)(width > height ? width : height));
-  double *row_weights = malloc(sizeof(double) * (size_t)height);
+  double *weights = calloc((size_t)width, sizeof(double));
+  double *row_weights = calloc((size_t)height, sizeof(double));
   if (env) {
     env->width = width;
     env->height = height;

@@ -2,7 +2,8 @@
 # later, the converge-worker daemon.
 worker_inc = include_directories('.')
 render_lib = static_library('cv_render',
-  'scene.c', 'scene_builtin.c', 'scene_obj.c', 'scene_gltf.c', 'gltf_json.c', 'gltf_data.c',
+  'scene.c', 'scene_builtin.c', 'scene_obj.c', 'scene_mtl.c', 'scene_ecs.c',
+  'scene_gltf.c', 'gltf_json.c', 'gltf_data.c',
   'gltf_material.c', 'texture.c',
   'environment.c', 'lights.c', 'bvh.c', 'shading.c', 'bsdf.c', 'integrator.c', 'render.c',
   include_directories: worker_inc,
