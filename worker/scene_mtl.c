@@ -187,7 +187,7 @@ static int parse_mtl(cv__obj_loader *L, const char *mtl_path, int obj_line) {
         break;
       }
       if (idx < 0 || cv__obj_grow((void **)&L->mtls, &L->cap_mtls, L->mtl_names.count,
-                          sizeof *L->mtls, CV_SCENE_MAX_MATERIALS)) {
+                                  sizeof *L->mtls, CV_SCENE_MAX_MATERIALS)) {
         rc = cv_error_set(L->err, CV_ENOMEM, mtl_path, line, "out of memory");
         break;
       }
@@ -297,7 +297,7 @@ static int load_texture(cv__obj_loader *L, const cv__mtl_entry *e, const cv__mtl
       return cv_error_set(L->err, (int)idx, e->file, t->line, "cannot add texture %s",
                           t->path);
     if (cv__obj_grow((void **)&L->texs, &L->cap_tex, L->ntex + 1, sizeof *L->texs,
-             CV_SCENE_MAX_TEXTURES))
+                     CV_SCENE_MAX_TEXTURES))
       return cv_error_set(L->err, CV_ENOMEM, e->file, t->line, "out of memory");
     char *path = cv__obj_dup_string(t->path);
     if (!path) return cv_error_set(L->err, CV_ENOMEM, e->file, t->line, "out of memory");
@@ -310,7 +310,8 @@ static int load_texture(cv__obj_loader *L, const cv__mtl_entry *e, const cv__mtl
 }
 
 /* MTL -> cv_material (see the cv_material comment in scene.h). */
-int cv__mtl_make_material(cv__obj_loader *L, const char *name, const cv__mtl_entry *e, cv_material *m) {
+int cv__mtl_make_material(cv__obj_loader *L, const char *name, const cv__mtl_entry *e,
+                          cv_material *m) {
   cv__material_default(m);
   snprintf(m->name, sizeof m->name, "%s", name[0] ? name : "default");
   if (!e) return 0;

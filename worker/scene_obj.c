@@ -195,7 +195,7 @@ int cv__obj_open_reader(cv__obj_reader *r, const char *path, cv_error *err, FILE
 
 /* Parses one finite float token; 0, or an error naming `what`. */
 int cv__obj_parse_float(const char *tok, float *out, const char *path, int line,
-                             const char *what, cv_error *err) {
+                        const char *what, cv_error *err) {
   if (!tok) return cv_error_set(err, CV_EPARSE, path, line, "%s: missing number", what);
   char *end;
   errno = 0;
@@ -248,7 +248,8 @@ int64_t cv__obj_names_intern(cv__obj_names *t, const char *s, size_t max) {
     t->slots = slots;
     t->nslots = n;
   }
-  if (cv__obj_grow((void **)&t->names, &t->cap, t->count + 1, sizeof *t->names, max)) return CV_ENOMEM;
+  if (cv__obj_grow((void **)&t->names, &t->cap, t->count + 1, sizeof *t->names, max))
+    return CV_ENOMEM;
   char *d = cv__obj_dup_string(s);
   if (!d) return CV_ENOMEM;
   size_t i = hash_string(s) & (t->nslots - 1);
@@ -371,7 +372,7 @@ static int parse_face(cv__obj_loader *L, char *p, int line) {
   char *tok;
   while ((tok = cv__obj_next_token(&p))) {
     if (cv__obj_grow((void **)&L->poly, &L->cap_poly, n + 1, sizeof *L->poly,
-             (size_t)CV_SCENE_MAX_TRIANGLES + 2))
+                     (size_t)CV_SCENE_MAX_TRIANGLES + 2))
       return cv_error_set(L->err, CV_ELIMIT, L->path, line, "face has too many vertices");
     int rc = parse_corner(L, tok, line, &L->poly[n]);
     if (rc) return rc;
@@ -384,7 +385,7 @@ static int parse_face(cv__obj_loader *L, char *p, int line) {
     return cv_error_set(L->err, CV_ELIMIT, L->path, line, "more than %u triangles",
                         CV_SCENE_MAX_TRIANGLES);
   if (cv__obj_grow((void **)&L->tris, &L->cap_tri, L->ntri + (n - 2), sizeof *L->tris,
-           CV_SCENE_MAX_TRIANGLES))
+                   CV_SCENE_MAX_TRIANGLES))
     return cv_error_set(L->err, CV_ENOMEM, L->path, line, "out of memory");
   for (size_t i = 1; i + 1 < n; i++) { /* a fan around the first corner */
     cv__obj_tri *t = &L->tris[L->ntri++];
@@ -402,7 +403,7 @@ static int use_material(cv__obj_loader *L, const char *name, int line) {
     return cv_error_set(L->err, CV_ELIMIT, L->path, line, "more than %u materials",
                         CV_SCENE_MAX_MATERIALS);
   if (idx < 0 || cv__obj_grow((void **)&L->used_line, &L->cap_used_line, L->used.count,
-                      sizeof *L->used_line, CV_SCENE_MAX_MATERIALS))
+                              sizeof *L->used_line, CV_SCENE_MAX_MATERIALS))
     return cv_error_set(L->err, CV_ENOMEM, L->path, line, "out of memory");
   if ((size_t)idx + 1 == L->used.count) L->used_line[idx] = line;
   L->cur_slot = (uint32_t)idx;
