@@ -29,7 +29,7 @@ void cv__render_context_init(cv_render_context *ctx, const cv_scene *scene,
   float extent = cv_maxf(v3_max_component(v3_max(v3_neg(scene->bounds_min), scene->bounds_max)), 0.0f);
   /* Float spacing grows with |p| and the scene's own scale sets how close
    * surfaces may be: offset by a small fraction of both. */
-  ctx->ray_epsilon = 1e-5f * (radius + extent) + 1e-30f;
+  ctx->ray_epsilon = cv_maxf(1e-5f * (radius + extent), 1e-9f);
   ctx->far_depth = 2.0f * (v3_length(v3_sub(center, ctx->cam_pos)) + radius);
 }
 

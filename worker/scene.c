@@ -64,7 +64,7 @@ static void mesh_free(cv_mesh *mesh) {
 
 int64_t cv__scene_add_mesh(cv_scene *s, cv_mesh *mesh) {
   int rc = grow((void **)&s->meshes, &s->cap_meshes, s->num_meshes, sizeof *mesh,
-                CV_SCENE_MAX_MATERIALS * 16u);
+                CV_SCENE_MAX_MESHES);
   if (rc) {
     mesh_free(mesh);
     return rc;
