@@ -110,8 +110,8 @@ run_ours() { # round
   record ours "$1" "$secs" "$(elapsed "$t0" "$t1")" ""
 }
 
-embree_args=(-i "$obj" --vp "${cam_pos[@]}" --vi "${cam_target[@]}" --vu "${cam_up[@]}" --fov $fov
-  --size $W $H --spp $SPP --max-path-length $DEPTH --threads $THREADS)
+embree_args=(-i "$obj" --vp "${cam_pos[@]}" --vi "${cam_target[@]}" --vu "${cam_up[@]}" --fov "$fov"
+  --size "$W" "$H" --spp "$SPP" --max-path-length "$DEPTH" --threads "$THREADS")
 
 run_embree() { # round
   local log=$out/embree.log t0 t1 fps secs
