@@ -44,27 +44,29 @@ void cv__bsdf_init(cv_bsdf *b, const cv_surface *surf, cv_vec3 wo) {
   b->ng = ng;
   float metal = surf->metallic, t = surf->transmission;
   b->metallic = metal;
-  b->f0_metal = v3_scale(surf->base_color, metal);
-  float ior = m->ior > 1.0f ? m->ior : 1.5f;
-  float f0 = (ior - 1.0f) / (ior + 1.0f);
-  b->f0_dielectric = f0 * f0;
-  b->layer_weight = (1.0f - metal) * (1.0f - t) * m->specular;
-  b->spec_delta = surf->roughness < SPEC_DELTA_ROUGHNESS;
-  b->alpha = cv_maxf(surf->roughness * surf->roughness, MIN_ALPHA);
   b->trans_weight = (1.0f - metal) * t;
-  b->trans_tint = surf->base_color;
-  b->thin = m->thin_walled;
-  /* A thin sheet has the same interface from both sides. */
-  b->eta = (outside || b->thin) ? ior : 1.0f / ior;
-
+  b->spec_delta = surf->roughness < SPEC_DELTA_ROUGHNESS;
   if (metal == 0.0f && t == 0.0f && m->specular == 0.0f) {
     /* Pure Lambertian, the most common case: no Fresnel to weigh. */
+    b->lambert_only = 1;
     b->diffuse = surf->base_color;
     b->p_diffuse = 1.0f;
     b->p_spec = b->p_trans = 0.0f;
     b->albedo = v3_min(surf->base_color, v3s(1.0f));
     return;
   }
+  b->lambert_only = 0;
+  b->f0_metal = v3_scale(surf->base_color, metal);
+  float ior = m->ior > 1.0f ? m->ior : 1.5f;
+  float f0 = (ior - 1.0f) / (ior + 1.0f);
+  b->f0_dielectric = f0 * f0;
+  b->layer_weight = (1.0f - metal) * (1.0f - t) * m->specular;
+  b->alpha = cv_maxf(surf->roughness * surf->roughness, MIN_ALPHA);
+  b->trans_tint = surf->base_color;
+  b->thin = m->thin_walled;
+  /* A thin sheet has the same interface from both sides. */
+  b->eta = (outside || b->thin) ? ior : 1.0f / ior;
+
   float cos_o = cv_maxf(v3_dot(wo, ns), 0.0f);
   float layer_f = b->layer_weight * (b->f0_dielectric + (1.0f - b->f0_dielectric) * schlick_weight(cos_o));
   b->diffuse = v3_scale(surf->base_color, (1.0f - metal) * (1.0f - t) * (1.0f - layer_f));
@@ -175,6 +177,17 @@ int cv__bsdf_sample(const cv_bsdf *b, cv_vec3 wo_world, float u_lobe, float u1, 
   cv_vec3 wo = frame_to_local(&b->frame, wo_world);
   if (wo.z <= 0.0f) return 0;
   cv_vec3 wi;
+  if (b->lambert_only) {
+    /* Cosine sampling of a Lambertian: f cos / pdf is the albedo itself. */
+    float r = sqrtf(u1), phi = 2.0f * CV_PI * u2;
+    wi = v3(r * cosf(phi), r * sinf(phi), sqrtf(cv_maxf(0.0f, 1.0f - u1)));
+    if (wi.z <= 0.0f) return 0;
+    out->wi = frame_to_world(&b->frame, wi);
+    out->weight = b->diffuse;
+    out->pdf = wi.z * CV_INV_PI;
+    out->is_delta = 0;
+    return 1;
+  }
   if (u_lobe < b->p_trans) {
     if (!sample_transmission(b, wo, u1, out)) return 0;
     out->wi = frame_to_world(&b->frame, out->wi);

@@ -21,6 +21,7 @@ typedef struct cv_bsdf {
   float layer_weight;    /* (1-metallic)(1-transmission) specular */
   float alpha;           /* GGX alpha */
   int spec_delta;
+  int lambert_only;      /* only the Lambertian lobe: the fast paths apply */
   float trans_weight;    /* (1-metallic) transmission */
   cv_vec3 trans_tint;
   float eta;             /* n_transmitted / n_incident for the interface */

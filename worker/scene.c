@@ -133,7 +133,13 @@ static int texture_ref_valid(const cv_scene *s, const cv_texture_ref *r) {
 static int validate(cv_scene *s, cv_error *err) {
   uint64_t triangles = 0;
   for (uint32_t i = 0; i < s->num_materials; i++) {
-    const cv_material *m = &s->materials[i];
+    cv_material *m = &s->materials[i];
+    /* The shading code relies on factors in [0, 1] (textures only scale
+     * them down), so clamp here once instead of at every hit. */
+    m->metallic = cv_clampf(isfinite(m->metallic) ? m->metallic : 0.0f, 0.0f, 1.0f);
+    m->roughness = cv_clampf(isfinite(m->roughness) ? m->roughness : 1.0f, 0.0f, 1.0f);
+    m->transmission = cv_clampf(isfinite(m->transmission) ? m->transmission : 0.0f, 0.0f, 1.0f);
+    m->specular = cv_clampf(isfinite(m->specular) ? m->specular : 0.0f, 0.0f, 1.0f);
     if (!texture_ref_valid(s, &m->base_color_tex) || !texture_ref_valid(s, &m->metal_rough_tex) ||
         !texture_ref_valid(s, &m->normal_tex) || !texture_ref_valid(s, &m->emission_tex) ||
         !texture_ref_valid(s, &m->transmission_tex))

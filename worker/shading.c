@@ -87,7 +87,6 @@ void cv__surface_from_hit(const cv_scene *s, const cv_hit *hit, cv_surface *surf
                    v3_scale(vertex3(mesh->positions, idx[2]), hit->v));
   /* Embree's Ng is cross(v1 - v0, v2 - v0): counter-clockwise is the front. */
   cv_vec3 ng = v3_normalize(hit->ng);
-  interpolate_uv(mesh, hit->prim, hit->u, hit->v, surf->uv);
   cv_vec3 ns = ng;
   if (mesh->normals) {
     cv_vec3 n = v3_add(v3_add(v3_scale(vertex3(mesh->normals, idx[0]), b0),
@@ -105,7 +104,14 @@ void cv__surface_from_hit(const cv_scene *s, const cv_hit *hit, cv_surface *surf
   surf->roughness = m->roughness;
   surf->transmission = m->transmission;
   surf->emission = m->emission;
-  if (mesh->uvs) {
+  surf->uv[0] = surf->uv[1] = 0.0f;
+  int textured = m->base_color_tex.texture >= 0 || m->metal_rough_tex.texture >= 0 ||
+                 m->transmission_tex.texture >= 0 || m->emission_tex.texture >= 0 ||
+                 m->normal_tex.texture >= 0;
+  /* Factors are clamped to [0, 1] once, at finalize; texels are in [0, 1]
+   * too, so their products need no clamping here. */
+  if (textured && mesh->uvs) {
+    interpolate_uv(mesh, hit->prim, hit->u, hit->v, surf->uv);
     if (m->base_color_tex.texture >= 0)
       surf->base_color = v3_mul(surf->base_color, sample_rgb(s, &m->base_color_tex, surf->uv, NULL));
     if (m->metal_rough_tex.texture >= 0) {
@@ -129,9 +135,6 @@ void cv__surface_from_hit(const cv_scene *s, const cv_hit *hit, cv_surface *surf
       }
     }
   }
-  surf->metallic = cv_minf(cv_maxf(surf->metallic, 0.0f), 1.0f);
-  surf->roughness = cv_minf(cv_maxf(surf->roughness, 0.0f), 1.0f);
-  surf->transmission = cv_minf(cv_maxf(surf->transmission, 0.0f), 1.0f);
   surf->ng = ng;
   surf->ns = ns;
 }
