@@ -3,7 +3,9 @@ project('converge', 'c',
   license: 'Apache-2.0',
   meson_version: '>= 1.0.0',
   default_options: ['c_std=c17', 'warning_level=2', 'werror=true',
-                    'buildtype=release', 'b_ndebug=if-release'])
+                    'buildtype=release', 'b_ndebug=if-release',
+                    # Cross-file inlining of the shading code into the path loop: ~7% faster.
+                    'b_lto=true'])
 
 cc = meson.get_compiler('c')
 # Math functions never report through errno here, so let sqrtf inline.

@@ -10,6 +10,6 @@ configure() { # dir, meson options...
 configure build --buildtype=release
 ninja -C build >/dev/null
 if [ "${1:-}" = "--asan" ]; then
-  configure build-asan --buildtype=debugoptimized -Db_sanitize=address,undefined -Db_lundef=false
+  configure build-asan --buildtype=debugoptimized -Db_sanitize=address,undefined -Db_lundef=false -Db_lto=false
   ninja -C build-asan >/dev/null
 fi

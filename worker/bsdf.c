@@ -123,6 +123,16 @@ static cv_vec3 eval_local(const cv_bsdf *b, cv_vec3 wo, cv_vec3 wi, float *pdf) 
 }
 
 cv_vec3 cv__bsdf_eval(const cv_bsdf *b, cv_vec3 wo, cv_vec3 wi, float *pdf) {
+  if (b->lambert_only) {
+    /* Only the cosines matter: skip the change of frame. */
+    float cos_o = v3_dot(wo, b->frame.n), cos_i = v3_dot(wi, b->frame.n);
+    if (cos_o <= 0.0f || cos_i <= 0.0f) {
+      *pdf = 0.0f;
+      return v3s(0.0f);
+    }
+    *pdf = cos_i * CV_INV_PI;
+    return v3_scale(b->diffuse, cos_i * CV_INV_PI);
+  }
   return eval_local(b, frame_to_local(&b->frame, wo), frame_to_local(&b->frame, wi), pdf);
 }
 
@@ -174,10 +184,9 @@ static int sample_transmission(const cv_bsdf *b, cv_vec3 wo, float u, cv_bsdf_sa
 
 int cv__bsdf_sample(const cv_bsdf *b, cv_vec3 wo_world, float u_lobe, float u1, float u2,
                     cv_bsdf_sample *out) {
-  cv_vec3 wo = frame_to_local(&b->frame, wo_world);
-  if (wo.z <= 0.0f) return 0;
   cv_vec3 wi;
   if (b->lambert_only) {
+    if (v3_dot(wo_world, b->frame.n) <= 0.0f) return 0;
     /* Cosine sampling of a Lambertian: f cos / pdf is the albedo itself. */
     float r = sqrtf(u1), phi = 2.0f * CV_PI * u2;
     wi = v3(r * cosf(phi), r * sinf(phi), sqrtf(cv_maxf(0.0f, 1.0f - u1)));
@@ -188,6 +197,8 @@ int cv__bsdf_sample(const cv_bsdf *b, cv_vec3 wo_world, float u_lobe, float u1, 
     out->is_delta = 0;
     return 1;
   }
+  cv_vec3 wo = frame_to_local(&b->frame, wo_world);
+  if (wo.z <= 0.0f) return 0;
   if (u_lobe < b->p_trans) {
     if (!sample_transmission(b, wo, u1, out)) return 0;
     out->wi = frame_to_world(&b->frame, out->wi);
