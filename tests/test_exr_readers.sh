@@ -92,16 +92,10 @@ echo "fixture: exrheader and oiiotool agree with the known values"
 
 # --- 2. A real render --------------------------------------------------------
 [ -n "${CV_CONVERGE:-}" ] && [ -x "$CV_CONVERGE" ] ||
-  skip "fixture checks passed; no converge CLI at '${CV_CONVERGE:-}'"
+  fail "no converge CLI at '${CV_CONVERGE:-}'"
 out=$("$CV_CONVERGE" render --spp 4 --width 32 --height 24 -o "$tmp/x.exr" 2>&1)
 rc=$?
-if [ $rc -ne 0 ]; then
-  # Until the renderer lands the CLI is a placeholder; anything else fails.
-  if echo "$out" | grep -Eqi "not (built|implemented)( yet)?|placeholder"; then
-    skip "fixture checks passed; converge render is still a placeholder: $out"
-  fi
-  fail "converge render exited $rc: $out"
-fi
+[ $rc -eq 0 ] || fail "converge render exited $rc: $out"
 [ -s "$tmp/x.exr" ] || fail "converge render wrote no $tmp/x.exr"
 check_header "$tmp/x.exr" 31 23
 got=$(stats "$tmp/x.exr")
