@@ -68,7 +68,8 @@ static int parse_vec3(const char *name, const char *text, int allow_scalar, floa
     d[n] = strtod(p, &end);
     if (errno || end == p || !isfinite(d[n])) break;
     p = end;
-    if (*p == ',') p++;
+    if (*p == ',')
+      p++;
     else if (*p == '\0') {
       n++;
       break;
@@ -88,9 +89,12 @@ static int parse_vec3(const char *name, const char *text, int allow_scalar, floa
 }
 
 static int parse_env(const char *text, cv_scene_options *opt) {
-  if (strcmp(text, "auto") == 0) opt->environment = CV_ENV_AUTO;
-  else if (strcmp(text, "none") == 0) opt->environment = CV_ENV_NONE;
-  else if (strcmp(text, "sky") == 0) opt->environment = CV_ENV_SKY;
+  if (strcmp(text, "auto") == 0)
+    opt->environment = CV_ENV_AUTO;
+  else if (strcmp(text, "none") == 0)
+    opt->environment = CV_ENV_NONE;
+  else if (strcmp(text, "sky") == 0)
+    opt->environment = CV_ENV_SKY;
   else if (strncmp(text, "constant:", 9) == 0) {
     opt->environment = CV_ENV_CONSTANT;
     if (parse_vec3("--env constant:", text + 9, 1, opt->env_color)) return -1;
@@ -106,8 +110,19 @@ static int parse_env(const char *text, cv_scene_options *opt) {
 }
 
 enum {
-  OPT_SPP = 256, OPT_WIDTH, OPT_HEIGHT, OPT_SEED, OPT_MAX_DEPTH, OPT_THREADS, OPT_CAMERA,
-  OPT_CAMERA_POS, OPT_CAMERA_TARGET, OPT_CAMERA_UP, OPT_FOV, OPT_ENV, OPT_STRATEGY,
+  OPT_SPP = 256,
+  OPT_WIDTH,
+  OPT_HEIGHT,
+  OPT_SEED,
+  OPT_MAX_DEPTH,
+  OPT_THREADS,
+  OPT_CAMERA,
+  OPT_CAMERA_POS,
+  OPT_CAMERA_TARGET,
+  OPT_CAMERA_UP,
+  OPT_FOV,
+  OPT_ENV,
+  OPT_STRATEGY,
 };
 
 typedef struct render_args {
@@ -151,73 +166,83 @@ static int parse_args(int argc, char **argv, render_args *a) {
   int c;
   while ((c = getopt_long(argc, argv, "o:qh", options, NULL)) != -1) {
     switch (c) {
-    case OPT_SPP:
-      if (parse_int("--spp", optarg, 1, MAX_SPP, &a->spp)) return 2;
-      break;
-    case 'o': a->output = optarg; break;
-    case OPT_WIDTH:
-      if (parse_int("--width", optarg, 1, MAX_SIDE, &v)) return 2;
-      a->settings.width = (int)v;
-      break;
-    case OPT_HEIGHT:
-      if (parse_int("--height", optarg, 1, MAX_SIDE, &v)) return 2;
-      a->settings.height = (int)v;
-      break;
-    case OPT_SEED:
-      if (parse_int("--seed", optarg, 0, INT64_MAX, &v)) return 2;
-      a->settings.seed = (uint64_t)v;
-      break;
-    case OPT_MAX_DEPTH:
-      if (parse_int("--max-depth", optarg, 1, 1024, &v)) return 2;
-      a->settings.max_depth = (int)v;
-      break;
-    case OPT_THREADS:
-      if (parse_int("--threads", optarg, 0, 1024, &v)) return 2;
-      a->settings.threads = (int)v;
-      a->scene_options.embree_threads = (int)v;
-      break;
-    case OPT_CAMERA:
-      if (parse_int("--camera", optarg, 0, 1 << 20, &v)) return 2;
-      a->scene_options.camera_index = (int)v;
-      break;
-    case OPT_CAMERA_POS:
-      if (parse_vec3("--camera-pos", optarg, 0, a->pos)) return 2;
-      a->has_pos = 1;
-      break;
-    case OPT_CAMERA_TARGET:
-      if (parse_vec3("--camera-target", optarg, 0, a->target)) return 2;
-      a->has_target = 1;
-      break;
-    case OPT_CAMERA_UP:
-      if (parse_vec3("--camera-up", optarg, 0, a->up)) return 2;
-      a->has_up = 1;
-      break;
-    case OPT_FOV:
-      if (parse_vec3("--fov", optarg, 1, f3) || !(f3[0] > 0.0f && f3[0] < 180.0f)) {
-        fprintf(stderr, "converge render: --fov must be in (0, 180) degrees, got '%s'\n", optarg);
+      case OPT_SPP:
+        if (parse_int("--spp", optarg, 1, MAX_SPP, &a->spp)) return 2;
+        break;
+      case 'o':
+        a->output = optarg;
+        break;
+      case OPT_WIDTH:
+        if (parse_int("--width", optarg, 1, MAX_SIDE, &v)) return 2;
+        a->settings.width = (int)v;
+        break;
+      case OPT_HEIGHT:
+        if (parse_int("--height", optarg, 1, MAX_SIDE, &v)) return 2;
+        a->settings.height = (int)v;
+        break;
+      case OPT_SEED:
+        if (parse_int("--seed", optarg, 0, INT64_MAX, &v)) return 2;
+        a->settings.seed = (uint64_t)v;
+        break;
+      case OPT_MAX_DEPTH:
+        if (parse_int("--max-depth", optarg, 1, 1024, &v)) return 2;
+        a->settings.max_depth = (int)v;
+        break;
+      case OPT_THREADS:
+        if (parse_int("--threads", optarg, 0, 1024, &v)) return 2;
+        a->settings.threads = (int)v;
+        a->scene_options.embree_threads = (int)v;
+        break;
+      case OPT_CAMERA:
+        if (parse_int("--camera", optarg, 0, 1 << 20, &v)) return 2;
+        a->scene_options.camera_index = (int)v;
+        break;
+      case OPT_CAMERA_POS:
+        if (parse_vec3("--camera-pos", optarg, 0, a->pos)) return 2;
+        a->has_pos = 1;
+        break;
+      case OPT_CAMERA_TARGET:
+        if (parse_vec3("--camera-target", optarg, 0, a->target)) return 2;
+        a->has_target = 1;
+        break;
+      case OPT_CAMERA_UP:
+        if (parse_vec3("--camera-up", optarg, 0, a->up)) return 2;
+        a->has_up = 1;
+        break;
+      case OPT_FOV:
+        if (parse_vec3("--fov", optarg, 1, f3) || !(f3[0] > 0.0f && f3[0] < 180.0f)) {
+          fprintf(stderr, "converge render: --fov must be in (0, 180) degrees, got '%s'\n", optarg);
+          return 2;
+        }
+        a->fov = f3[0];
+        a->has_fov = 1;
+        break;
+      case OPT_ENV:
+        if (parse_env(optarg, &a->scene_options)) return 2;
+        break;
+      case OPT_STRATEGY:
+        if (strcmp(optarg, "mis") == 0)
+          a->settings.strategy = CV_STRATEGY_MIS;
+        else if (strcmp(optarg, "nee") == 0)
+          a->settings.strategy = CV_STRATEGY_NEE_ONLY;
+        else if (strcmp(optarg, "bsdf") == 0)
+          a->settings.strategy = CV_STRATEGY_BSDF_ONLY;
+        else {
+          fprintf(stderr, "converge render: --strategy must be mis, nee or bsdf, got '%s'\n",
+                  optarg);
+          return 2;
+        }
+        break;
+      case 'q':
+        a->quiet = 1;
+        break;
+      case 'h':
+        render_usage(stdout);
+        return -1;
+      default:
+        fprintf(stderr, "converge render: unknown or incomplete option '%s' (see --help)\n",
+                argv[optind - 1]);
         return 2;
-      }
-      a->fov = f3[0];
-      a->has_fov = 1;
-      break;
-    case OPT_ENV:
-      if (parse_env(optarg, &a->scene_options)) return 2;
-      break;
-    case OPT_STRATEGY:
-      if (strcmp(optarg, "mis") == 0) a->settings.strategy = CV_STRATEGY_MIS;
-      else if (strcmp(optarg, "nee") == 0) a->settings.strategy = CV_STRATEGY_NEE_ONLY;
-      else if (strcmp(optarg, "bsdf") == 0) a->settings.strategy = CV_STRATEGY_BSDF_ONLY;
-      else {
-        fprintf(stderr, "converge render: --strategy must be mis, nee or bsdf, got '%s'\n", optarg);
-        return 2;
-      }
-      break;
-    case 'q': a->quiet = 1; break;
-    case 'h': render_usage(stdout); return -1;
-    default:
-      fprintf(stderr, "converge render: unknown or incomplete option '%s' (see --help)\n",
-              argv[optind - 1]);
-      return 2;
     }
   }
   if (optind < argc) a->scene = argv[optind++];
@@ -311,8 +336,10 @@ int cv_cmd_render(int argc, char **argv) {
                        progress.enabled ? cv_progress_update_cb : NULL, &progress);
   cv_progress_finish(&progress);
   double t2 = cv_now();
-  if (rc == CV_OK) rc = write_output(&a, &m, scene_name);
-  else fprintf(stderr, "converge render: rendering failed: %s\n", cv_strerror(rc));
+  if (rc == CV_OK)
+    rc = write_output(&a, &m, scene_name);
+  else
+    fprintf(stderr, "converge render: rendering failed: %s\n", cv_strerror(rc));
   if (rc == CV_OK && !a.quiet) {
     double samples = (double)a.settings.width * a.settings.height * (double)a.spp;
     double seconds = t2 - t1;

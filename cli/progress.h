@@ -5,8 +5,8 @@
 #include <stdint.h>
 
 typedef struct cv_progress {
-  int enabled;   /* stderr is a terminal */
-  double start;  /* monotonic seconds */
+  int enabled;  /* stderr is a terminal */
+  double start; /* monotonic seconds */
   double last_draw;
   char label[64];
 } cv_progress;

@@ -32,8 +32,8 @@
 /* Per-call state reached from OpenEXRCore's callbacks through user_data. */
 typedef struct exr_io {
   const char *path;
-  int fd;             /* write: the temporary file */
-  char message[256];  /* the library's first message: usually the cause */
+  int fd;            /* write: the temporary file */
+  char message[256]; /* the library's first message: usually the cause */
 } exr_io;
 
 static void on_exr_error(exr_const_context_t ctxt, exr_result_t code, const char *msg) {
@@ -47,42 +47,57 @@ static void on_exr_error(exr_const_context_t ctxt, exr_result_t code, const char
 
 static int cv_code_of(exr_result_t rc) {
   switch (rc) {
-  case EXR_ERR_OUT_OF_MEMORY: return CV_ENOMEM;
-  case EXR_ERR_FILE_ACCESS:
-  case EXR_ERR_READ_IO:
-  case EXR_ERR_WRITE_IO: return CV_EIO;
-  case EXR_ERR_FILE_BAD_HEADER:
-  case EXR_ERR_MISSING_REQ_ATTR:
-  case EXR_ERR_INVALID_ATTR:
-  case EXR_ERR_ATTR_TYPE_MISMATCH:
-  case EXR_ERR_ATTR_SIZE_MISMATCH:
-  case EXR_ERR_BAD_CHUNK_LEADER:
-  case EXR_ERR_CORRUPT_CHUNK:
-  case EXR_ERR_INCORRECT_PART:
-  case EXR_ERR_INCORRECT_CHUNK:
-  case EXR_ERR_INVALID_SAMPLE_DATA: return CV_EPARSE;
-  case EXR_ERR_FEATURE_NOT_IMPLEMENTED: return CV_EUNSUPPORTED;
-  case EXR_ERR_INVALID_ARGUMENT:
-  case EXR_ERR_ARGUMENT_OUT_OF_RANGE:
-  case EXR_ERR_NAME_TOO_LONG: return CV_EINVAL;
-  default: return CV_EINTERNAL;
+    case EXR_ERR_OUT_OF_MEMORY:
+      return CV_ENOMEM;
+    case EXR_ERR_FILE_ACCESS:
+    case EXR_ERR_READ_IO:
+    case EXR_ERR_WRITE_IO:
+      return CV_EIO;
+    case EXR_ERR_FILE_BAD_HEADER:
+    case EXR_ERR_MISSING_REQ_ATTR:
+    case EXR_ERR_INVALID_ATTR:
+    case EXR_ERR_ATTR_TYPE_MISMATCH:
+    case EXR_ERR_ATTR_SIZE_MISMATCH:
+    case EXR_ERR_BAD_CHUNK_LEADER:
+    case EXR_ERR_CORRUPT_CHUNK:
+    case EXR_ERR_INCORRECT_PART:
+    case EXR_ERR_INCORRECT_CHUNK:
+    case EXR_ERR_INVALID_SAMPLE_DATA:
+      return CV_EPARSE;
+    case EXR_ERR_FEATURE_NOT_IMPLEMENTED:
+      return CV_EUNSUPPORTED;
+    case EXR_ERR_INVALID_ARGUMENT:
+    case EXR_ERR_ARGUMENT_OUT_OF_RANGE:
+    case EXR_ERR_NAME_TOO_LONG:
+      return CV_EINVAL;
+    default:
+      return CV_EINTERNAL;
   }
 }
 
 /* Turns an OpenEXRCore result into the cv_error for `what`. */
 static int exr_fail(cv_error *err, const exr_io *io, exr_result_t rc, const char *what) {
   return cv_error_set(err, cv_code_of(rc), io->path, 0, "EXR %s failed: %s%s%s%s", what,
-                      exr_get_error_code_as_string(rc), io->message[0] ? " (" : "",
-                      io->message, io->message[0] ? ")" : "");
+                      exr_get_error_code_as_string(rc), io->message[0] ? " (" : "", io->message,
+                      io->message[0] ? ")" : "");
 }
 
 /* Header attributes that describe the file's structure: set by the library
  * from the image, never taken from (or returned as) user attributes. */
 static int is_structural(const char *name) {
   static const char *const names[] = {
-      "channels",         "compression",        "dataWindow",        "displayWindow",
-      "lineOrder",        "pixelAspectRatio",   "screenWindowCenter", "screenWindowWidth",
-      "tiles",            "type",               "name",              "version",
+      "channels",
+      "compression",
+      "dataWindow",
+      "displayWindow",
+      "lineOrder",
+      "pixelAspectRatio",
+      "screenWindowCenter",
+      "screenWindowWidth",
+      "tiles",
+      "type",
+      "name",
+      "version",
       "chunkCount",
   };
   for (size_t i = 0; i < sizeof names / sizeof names[0]; i++)
@@ -121,8 +136,7 @@ static int check_image(const char *path, const cv_image *img, cv_error *err) {
   for (int i = 0; i < img->num_channels; i++) {
     const cv_image_channel *c = &img->channels[i];
     if (!c->name[0] || !memchr(c->name, 0, sizeof c->name) || !c->data)
-      return cv_error_set(err, CV_EINVAL, path, 0, "EXR write: channel %d has no name or data",
-                          i);
+      return cv_error_set(err, CV_EINVAL, path, 0, "EXR write: channel %d has no name or data", i);
     for (int j = 0; j < i; j++)
       if (strcmp(img->channels[j].name, c->name) == 0)
         return cv_error_set(err, CV_EINVAL, path, 0, "EXR write: channel %s appears twice",
@@ -134,8 +148,7 @@ static int check_image(const char *path, const cv_image *img, cv_error *err) {
                         img->num_attributes);
   for (int i = 0; i < img->num_attributes; i++) {
     const cv_image_attribute *a = &img->attributes[i];
-    if (!a->name[0] || !memchr(a->name, 0, sizeof a->name) ||
-        !memchr(a->value, 0, sizeof a->value))
+    if (!a->name[0] || !memchr(a->name, 0, sizeof a->name) || !memchr(a->value, 0, sizeof a->value))
       return cv_error_set(err, CV_EINVAL, path, 0, "EXR write: attribute %d is malformed", i);
     if (is_structural(a->name))
       return cv_error_set(err, CV_EINVAL, path, 0,
@@ -159,8 +172,8 @@ static int write_part(exr_context_t ctxt, exr_io *io, const cv_image *img, cv_er
   /* ZIP: lossless (variances and moments must round-trip bit-exactly), read
    * by every EXR tool, and its 16-line blocks compress noisy float data
    * better than ZIPS's single lines; PIZ is tuned for HALF and slower. */
-  rc = exr_initialize_required_attr_simple(ctxt, part, img->width, img->height,
-                                           EXR_COMPRESSION_ZIP);
+  rc =
+      exr_initialize_required_attr_simple(ctxt, part, img->width, img->height, EXR_COMPRESSION_ZIP);
   if (rc != EXR_ERR_SUCCESS) return exr_fail(err, io, rc, "set required attributes");
   rc = exr_set_compression(ctxt, part, EXR_COMPRESSION_ZIP);
   if (rc != EXR_ERR_SUCCESS) return exr_fail(err, io, rc, "set compression");
@@ -193,8 +206,8 @@ static int write_part(exr_context_t ctxt, exr_io *io, const cv_image *img, cv_er
   int32_t lines = 0;
   rc = exr_get_scanlines_per_chunk(ctxt, part, &lines);
   if (rc != EXR_ERR_SUCCESS) return exr_fail(err, io, rc, "query scanlines per chunk");
-  if (lines <= 0) return cv_error_set(err, CV_EINTERNAL, io->path, 0, "EXR: %d lines per chunk",
-                                      (int)lines);
+  if (lines <= 0)
+    return cv_error_set(err, CV_EINTERNAL, io->path, 0, "EXR: %d lines per chunk", (int)lines);
 
   exr_encode_pipeline_t enc = EXR_ENCODE_PIPELINE_INITIALIZER;
   int started = 0, status = CV_OK;
@@ -303,8 +316,8 @@ int cv_exr_write(const char *path, const cv_image *img, cv_error *err) {
   if (close(io.fd) != 0 && status == CV_OK)
     status = cv_error_set(err, CV_EIO, path, 0, "EXR write: close failed: %s", strerror(errno));
   if (status == CV_OK && rename(tmp, path) != 0)
-    status = cv_error_set(err, CV_EIO, path, 0, "EXR write: cannot rename %s into place: %s",
-                          tmp, strerror(errno));
+    status = cv_error_set(err, CV_EIO, path, 0, "EXR write: cannot rename %s into place: %s", tmp,
+                          strerror(errno));
   if (status != CV_OK) unlink(tmp);
   if (status == CV_OK) sync_directory(tmp);
   free(tmp);
@@ -315,16 +328,16 @@ int cv_exr_write(const char *path, const cv_image *img, cv_error *err) {
 
 /* Decodes one chunk into the planes at (col, row) of the data window. */
 static int decode_chunk(exr_const_context_t ctxt, exr_io *io, exr_decode_pipeline_t *dec,
-                        int *started, const exr_chunk_info_t *ci, int col, int row,
-                        cv_image *img, cv_error *err) {
+                        int *started, const exr_chunk_info_t *ci, int col, int row, cv_image *img,
+                        cv_error *err) {
   if (col < 0 || row < 0 || ci->width <= 0 || ci->height <= 0 ||
       (int64_t)col + ci->width > img->width || (int64_t)row + ci->height > img->height)
     return cv_error_set(err, CV_EPARSE, io->path, 0,
                         "EXR chunk %d (%dx%d at %d,%d) lies outside the %dx%d data window",
                         (int)ci->idx, (int)ci->width, (int)ci->height, col, row, img->width,
                         img->height);
-  exr_result_t rc = *started ? exr_decoding_update(ctxt, 0, ci, dec)
-                             : exr_decoding_initialize(ctxt, 0, ci, dec);
+  exr_result_t rc =
+      *started ? exr_decoding_update(ctxt, 0, ci, dec) : exr_decoding_initialize(ctxt, 0, ci, dec);
   if (rc != EXR_ERR_SUCCESS) return exr_fail(err, io, rc, "prepare decoding");
   int first = !*started;
   *started = 1;
@@ -333,8 +346,8 @@ static int decode_chunk(exr_const_context_t ctxt, exr_io *io, exr_decode_pipelin
     float *plane = cv_image_channel_data(img, ch->channel_name);
     if (!plane || ch->width != ci->width || ch->height != ci->height)
       return cv_error_set(err, CV_EPARSE, io->path, 0,
-                          "EXR chunk %d: channel %s does not match the header",
-                          (int)ci->idx, ch->channel_name ? ch->channel_name : "?");
+                          "EXR chunk %d: channel %s does not match the header", (int)ci->idx,
+                          ch->channel_name ? ch->channel_name : "?");
     ch->user_bytes_per_element = 4;
     ch->user_data_type = EXR_PIXEL_FLOAT;
     ch->user_pixel_stride = 4;
@@ -348,8 +361,8 @@ static int decode_chunk(exr_const_context_t ctxt, exr_io *io, exr_decode_pipelin
   rc = exr_decoding_run(ctxt, 0, dec);
   if (rc != EXR_ERR_SUCCESS) {
     char what[96];
-    snprintf(what, sizeof what, "decode of chunk %d (%dx%d at %d,%d)", (int)ci->idx,
-             (int)ci->width, (int)ci->height, col, row);
+    snprintf(what, sizeof what, "decode of chunk %d (%dx%d at %d,%d)", (int)ci->idx, (int)ci->width,
+             (int)ci->height, col, row);
     return exr_fail(err, io, rc, what);
   }
   return CV_OK;
@@ -384,8 +397,8 @@ static int read_pixels(exr_const_context_t ctxt, exr_io *io, exr_storage_t stora
     if (rc != EXR_ERR_SUCCESS) return exr_fail(err, io, rc, "query tile sizes");
     if (tw <= 0 || th <= 0 || lw != img->width || lh != img->height)
       return cv_error_set(err, CV_EPARSE, io->path, 0,
-                          "EXR: tiles %dx%d, level 0 %dx%d, data window %dx%d disagree",
-                          (int)tw, (int)th, (int)lw, (int)lh, img->width, img->height);
+                          "EXR: tiles %dx%d, level 0 %dx%d, data window %dx%d disagree", (int)tw,
+                          (int)th, (int)lw, (int)lh, img->width, img->height);
     int ntx = (int)(((int64_t)lw + tw - 1) / tw), nty = (int)(((int64_t)lh + th - 1) / th);
     for (int ty = 0; ty < nty && status == CV_OK; ty++) {
       for (int tx = 0; tx < ntx && status == CV_OK; tx++) {
@@ -485,8 +498,8 @@ static int read_header(exr_const_context_t ctxt, exr_io *io, exr_storage_t *stor
     name[e->name.length] = '\0';
     if (e->pixel_type != EXR_PIXEL_UINT && e->pixel_type != EXR_PIXEL_HALF &&
         e->pixel_type != EXR_PIXEL_FLOAT)
-      return cv_error_set(err, CV_EPARSE, io->path, 0, "EXR channel %s has pixel type %d",
-                          name, (int)e->pixel_type);
+      return cv_error_set(err, CV_EPARSE, io->path, 0, "EXR channel %s has pixel type %d", name,
+                          (int)e->pixel_type);
     if (e->x_sampling != 1 || e->y_sampling != 1)
       return cv_error_set(err, CV_EUNSUPPORTED, io->path, 0,
                           "EXR channel %s is subsampled (%d x %d); not supported", name,
@@ -495,8 +508,8 @@ static int read_header(exr_const_context_t ctxt, exr_io *io, exr_storage_t *stor
       return cv_error_set(err, CV_EPARSE, io->path, 0, "EXR channel %s appears twice", name);
     if (!cv_image_add_channel(img, name))
       return cv_error_set(err, CV_ENOMEM, io->path, 0,
-                          "EXR read: no memory for channel %s (%lldx%lld)", name,
-                          (long long)w, (long long)h);
+                          "EXR read: no memory for channel %s (%lldx%lld)", name, (long long)w,
+                          (long long)h);
   }
   return CV_OK;
 }

@@ -183,8 +183,7 @@ static int read_header(FILE *f, const char *path, long *w, long *h, cv_error *er
   if (n < 0)
     return cv_error_set(err, n == -2 ? CV_ELIMIT : CV_EPARSE, path, lineno,
                         ".hdr resolution line is missing or too long");
-  if (eof)
-    return cv_error_set(err, CV_EPARSE, path, lineno, ".hdr ends after the resolution line");
+  if (eof) return cv_error_set(err, CV_EPARSE, path, lineno, ".hdr ends after the resolution line");
   trim_right(line);
   int rc = parse_resolution(line, w, h);
   if (rc == CV_EUNSUPPORTED)
@@ -236,8 +235,8 @@ int cv_hdr_read(const char *path, int *width, int *height, float **rgb, cv_error
     line = malloc(4u * (size_t)w);
     out = malloc((size_t)w * (size_t)h * 3u * sizeof *out);
     if (!data || !line || !out)
-      status = cv_error_set(err, CV_ENOMEM, path, 0, ".hdr read: no memory for %ldx%ld pixels",
-                            w, h);
+      status =
+          cv_error_set(err, CV_ENOMEM, path, 0, ".hdr read: no memory for %ldx%ld pixels", w, h);
   }
   if (status == CV_OK && fread(data, 1, (size_t)left, f) != (size_t)left)
     status = cv_error_set(err, CV_EIO, path, 0, ".hdr read failed: %s",

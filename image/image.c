@@ -8,8 +8,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define CV_IMAGE_MAX_ATTRIBUTES ((int)(sizeof(((cv_image *)0)->attributes) / \
-                                       sizeof(((cv_image *)0)->attributes[0])))
+#define CV_IMAGE_MAX_ATTRIBUTES \
+  ((int)(sizeof(((cv_image *)0)->attributes) / sizeof(((cv_image *)0)->attributes[0])))
 
 int cv_image_init(cv_image *img, int width, int height) {
   if (!img) return CV_EINVAL;
@@ -122,18 +122,26 @@ int cv_image_from_moments(cv_image *img, const cv_moments *m, cv_error *err) {
     if (!plane) {
       cv_image_free(img);
       return cv_error_set(err, CV_ENOMEM, NULL, 0,
-                          "image from moments: no memory for channel %s (%dx%d)",
-                          layout[c].name, m->width, m->height);
+                          "image from moments: no memory for channel %s (%dx%d)", layout[c].name,
+                          m->width, m->height);
     }
     int k = layout[c].index;
     for (size_t i = 0; i < count; i++) {
       const cv_pixel_moments *p = &m->pixels[i];
       double v = 0.0;
       switch (layout[c].kind) {
-      case MEAN: v = p->mean[k]; break;
-      case VARIANCE: v = cv_pixel_variance_of_mean(p, k); break;
-      case FEATURE: v = p->feature_mean[k]; break;
-      default: v = (double)p->n; break;
+        case MEAN:
+          v = p->mean[k];
+          break;
+        case VARIANCE:
+          v = cv_pixel_variance_of_mean(p, k);
+          break;
+        case FEATURE:
+          v = p->feature_mean[k];
+          break;
+        default:
+          v = (double)p->n;
+          break;
       }
       plane[i] = saturate_float(v);
     }

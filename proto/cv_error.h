@@ -44,8 +44,8 @@ void cv_error_clear(cv_error *err);
  * returns code; the first, innermost error is kept, so callers can write
  * `return cv_error_set(err, CV_EPARSE, path, line, "bad vertex %d", i);`.
  * source may be NULL. */
-int cv_error_set(cv_error *err, int code, const char *source, int line,
-                 const char *fmt, ...) __attribute__((format(printf, 5, 6)));
+int cv_error_set(cv_error *err, int code, const char *source, int line, const char *fmt, ...)
+    __attribute__((format(printf, 5, 6)));
 
 /* Formats err as one line "source:line: message" into buf (always
  * NUL-terminated) and returns buf. */

@@ -7,16 +7,26 @@
 
 const char *cv_strerror(int code) {
   switch (code) {
-  case CV_OK: return "success";
-  case CV_ENOMEM: return "out of memory";
-  case CV_EINVAL: return "invalid argument";
-  case CV_EIO: return "input/output error";
-  case CV_EPARSE: return "malformed input";
-  case CV_ELIMIT: return "limit exceeded";
-  case CV_EUNSUPPORTED: return "unsupported";
-  case CV_ENOTFOUND: return "not found";
-  case CV_EINTERNAL: return "internal error";
-  default: return "unknown error";
+    case CV_OK:
+      return "success";
+    case CV_ENOMEM:
+      return "out of memory";
+    case CV_EINVAL:
+      return "invalid argument";
+    case CV_EIO:
+      return "input/output error";
+    case CV_EPARSE:
+      return "malformed input";
+    case CV_ELIMIT:
+      return "limit exceeded";
+    case CV_EUNSUPPORTED:
+      return "unsupported";
+    case CV_ENOTFOUND:
+      return "not found";
+    case CV_EINTERNAL:
+      return "internal error";
+    default:
+      return "unknown error";
   }
 }
 
@@ -26,8 +36,7 @@ void cv_error_clear(cv_error *err) {
   err->offset = -1;
 }
 
-int cv_error_set(cv_error *err, int code, const char *source, int line,
-                 const char *fmt, ...) {
+int cv_error_set(cv_error *err, int code, const char *source, int line, const char *fmt, ...) {
   if (!err) return code;
   /* Keep the first error: the innermost failure is the one that explains. */
   if (err->code != CV_OK) return code;

@@ -72,7 +72,8 @@ void cv_pixel_merge(cv_pixel_moments *a, const cv_pixel_moments *b) {
     return;
   }
   double na = (double)a->n, nb = (double)b->n, n = na + nb;
-  for (int c = 0; c < 3; c++) pairwise_update(&a->mean[c], &a->m2[c], b->mean[c], b->m2[c], na, nb, n);
+  for (int c = 0; c < 3; c++)
+    pairwise_update(&a->mean[c], &a->m2[c], b->mean[c], b->m2[c], na, nb, n);
   for (int f = 0; f < CV_FEATURE_COUNT; f++)
     pairwise_update(&a->feature_mean[f], &a->feature_m2[f], b->feature_mean[f], b->feature_m2[f],
                     na, nb, n);

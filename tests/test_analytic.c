@@ -68,7 +68,8 @@ int main(void) {
       double expected = 0.0;
       for (int j = 0; j < 8; j++)
         for (int i = 0; i < 8; i++) {
-          double sx = 2.0 * (x + (i + 0.5) / 8.0) / W - 1.0, sy = 1.0 - 2.0 * (y + (j + 0.5) / 8.0) / H;
+          double sx = 2.0 * (x + (i + 0.5) / 8.0) / W - 1.0,
+                 sy = 1.0 - 2.0 * (y + (j + 0.5) / 8.0) / H;
           double px = sx * k, pz = -sy * k;
           double r2 = px * px + pz * pz + (double)h * h;
           expected += rho / CV_PI * intensity * (h / sqrt(r2)) / r2 / 64.0;

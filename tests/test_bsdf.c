@@ -54,9 +54,10 @@ static void check(const char *label, const cv_material *m, float cos_o) {
   albedo_uniform /= N;
   pdf_integral /= N;
   double smooth_p = b.p_diffuse + b.p_spec;
-  printf("%-22s albedo: sampled %.4f uniform %.4f | pdf integral %.4f (smooth lobes %.4f) | "
-         "pdf mismatch %.2g\n",
-         label, sampled, albedo_uniform, pdf_integral, smooth_p, worst_pdf_mismatch);
+  printf(
+      "%-22s albedo: sampled %.4f uniform %.4f | pdf integral %.4f (smooth lobes %.4f) | "
+      "pdf mismatch %.2g\n",
+      label, sampled, albedo_uniform, pdf_integral, smooth_p, worst_pdf_mismatch);
   ASSERT_TRUE(worst_pdf_mismatch < 1e-3);
   ASSERT_TRUE(pdf_integral <= smooth_p * 1.02 + 1e-3);
   /* Rough GGX reflects part of its visible normals below the horizon (those

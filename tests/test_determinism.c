@@ -19,8 +19,10 @@ static void render(const cv_scene *scene, int threads, uint32_t s0, uint32_t s1,
   st.threads = threads;
   st.tile_size = 8;
   ASSERT_OK(cv_moments_init(out, x0, y0, w, h));
-  if (threads == 1) ASSERT_OK(cv_render_tile(scene, &st, s0, s1, out));
-  else ASSERT_OK(cv_render_image(scene, &st, s0, s1, out, NULL, NULL));
+  if (threads == 1)
+    ASSERT_OK(cv_render_tile(scene, &st, s0, s1, out));
+  else
+    ASSERT_OK(cv_render_image(scene, &st, s0, s1, out, NULL, NULL));
 }
 
 static double rel_diff(double a, double b) {
@@ -62,7 +64,8 @@ int main(void) {
       worst_m2 = fmax(worst_m2, rel_diff(lo.pixels[i].m2[ch], a.pixels[i].m2[ch]));
     }
     for (int f = 0; f < CV_FEATURE_COUNT; f++)
-      worst_mean = fmax(worst_mean, rel_diff(lo.pixels[i].feature_mean[f], a.pixels[i].feature_mean[f]));
+      worst_mean =
+          fmax(worst_mean, rel_diff(lo.pixels[i].feature_mean[f], a.pixels[i].feature_mean[f]));
   }
   printf("split-merge worst relative difference: mean %.3g, M2 %.3g\n", worst_mean, worst_m2);
   ASSERT_TRUE(worst_mean <= 1e-12);

@@ -41,8 +41,7 @@ static void write_bytes(const char *path, const unsigned char *buf, size_t n) {
 }
 
 /* The read failed cleanly: negative code, empty image, message names the file. */
-static void assert_failed_read(int rc, const cv_image *img, const cv_error *err,
-                               const char *path) {
+static void assert_failed_read(int rc, const cv_image *img, const cv_error *err, const char *path) {
   char msg[1024];
   if (rc >= 0) CV_FAIL("reading %s should have failed", path);
   ASSERT_EQ(err->code, rc);
@@ -183,9 +182,9 @@ static void test_image_container(void) {
   cv_image_free(&img);
 }
 
-static const char *const layout[] = {"R",        "G",        "B",        "variance.R", "variance.G",
-                                     "variance.B", "albedo.R", "albedo.G", "albedo.B",
-                                     "normal.X", "normal.Y", "normal.Z", "depth.Z",    "spp.Y"};
+static const char *const layout[] = {
+    "R",        "G",        "B",        "variance.R", "variance.G", "variance.B", "albedo.R",
+    "albedo.G", "albedo.B", "normal.X", "normal.Y",   "normal.Z",   "depth.Z",    "spp.Y"};
 #define LAYOUT_COUNT ((int)(sizeof layout / sizeof layout[0]))
 
 static double expected_value(const cv_pixel_moments *p, int c) {
@@ -280,8 +279,7 @@ static void check_ramp(const cv_image *img, const char *what) {
     for (int y = 0; y < 7; y++)
       for (int x = 0; x < 11; x++)
         if (p[y * 11 + x] != ramp(x, y, c))
-          CV_FAIL("%s: %s(%d,%d) = %g, want %g", what, rgb[c], x, y, p[y * 11 + x],
-                  ramp(x, y, c));
+          CV_FAIL("%s: %s(%d,%d) = %g, want %g", what, rgb[c], x, y, p[y * 11 + x], ramp(x, y, c));
   }
 }
 
@@ -390,8 +388,7 @@ static void write_core_exr(const char *path, int tiled, int nch, const char *pre
         enc.channels[c].user_data_type = EXR_PIXEL_UINT;
         enc.channels[c].user_pixel_stride = 4;
         enc.channels[c].user_line_stride = 4 * w;
-        enc.channels[c].encode_from_ptr =
-            (const uint8_t *)&planes[((size_t)k * h + by) * w + bx];
+        enc.channels[c].encode_from_ptr = (const uint8_t *)&planes[((size_t)k * h + by) * w + bx];
       }
       if (!started) ASSERT_EQ(exr_encoding_choose_default_routines(ctxt, part, &enc), 0);
       started = 1;

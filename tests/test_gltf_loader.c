@@ -20,7 +20,6 @@
 #include <string.h>
 #include <unistd.h>
 
-
 static char data_dir[1024];
 
 static const char *data_path(const char *rel) {
@@ -345,8 +344,7 @@ static void check_bad(const bad_case *c) {
   if (c->code && rc != c->code) CV_FAIL("%s: code %d, expected %d (%s)", c->file, rc, c->code, msg);
   if (!err.message[0]) CV_FAIL("%s: empty message", c->file);
   if (!strstr(msg, c->file)) CV_FAIL("%s: message does not name the file: %s", c->file, msg);
-  if (!strstr(msg, c->fragment))
-    CV_FAIL("%s: message lacks '%s': %s", c->file, c->fragment, msg);
+  if (!strstr(msg, c->fragment)) CV_FAIL("%s: message lacks '%s': %s", c->file, c->fragment, msg);
 }
 
 static void test_invalid(void) {
@@ -512,8 +510,8 @@ static int test_shared_scenes(void) {
     ASSERT_EQ(s->lights[i].type, CV_LIGHT_POINT);
     ASSERT_NEAR(v3_max_component(s->lights[i].intensity), max_component[i], 1e-3);
   }
-  assert_vec3(s->lights[0].position, 0.04622355476021767, 0.9077973365783693,
-              0.006696629337966442, 1e-6);
+  assert_vec3(s->lights[0].position, 0.04622355476021767, 0.9077973365783693, 0.006696629337966442,
+              1e-6);
   cv_scene_free(s);
 
   /* MetalRoughSpheres: ~100 instances of one sphere, 1,040,409 triangles

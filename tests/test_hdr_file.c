@@ -210,8 +210,17 @@ static void test_errors(void) {
 
   /* Truncated everywhere: in the magic, the header, the resolution line,
    * the first scanline's header, in runs, just before the end. */
-  size_t cuts[] = {0, 5, 20, pixels_at - 12, pixels_at - 1, pixels_at, pixels_at + 2,
-                   pixels_at + 9, (pixels_at + b.n) / 2, b.n - 2, b.n - 1};
+  size_t cuts[] = {0,
+                   5,
+                   20,
+                   pixels_at - 12,
+                   pixels_at - 1,
+                   pixels_at,
+                   pixels_at + 2,
+                   pixels_at + 9,
+                   (pixels_at + b.n) / 2,
+                   b.n - 2,
+                   b.n - 1};
   for (size_t i = 0; i < sizeof cuts / sizeof cuts[0]; i++) {
     char name[64];
     snprintf(name, sizeof name, "cut%zu.hdr", cuts[i]);
@@ -291,8 +300,8 @@ int main(void) {
   const char *base = getenv("TMPDIR");
   snprintf(tmpdir, sizeof tmpdir, "%s/cv_test_hdr_XXXXXX", base && base[0] ? base : "/tmp");
   ASSERT_TRUE(mkdtemp(tmpdir) != NULL);
-  check_read("flat_small.hdr", "#?RADIANCE", 5, 3, FLAT);  /* too narrow for RLE */
-  check_read("flat_wide.hdr", "#?RADIANCE", 37, 4, FLAT);  /* could be RLE, is not */
+  check_read("flat_small.hdr", "#?RADIANCE", 5, 3, FLAT); /* too narrow for RLE */
+  check_read("flat_wide.hdr", "#?RADIANCE", 37, 4, FLAT); /* could be RLE, is not */
   check_read("rle.hdr", "#?RADIANCE", 300, 5, RLE);       /* runs and long literals */
   check_read("mixed.hdr", "#?RGBE", 37, 6, MIXED);        /* RLE and flat lines */
   test_lenient();

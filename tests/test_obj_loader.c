@@ -192,11 +192,14 @@ static void test_generated_normals(void) {
   ASSERT_EQ(m->num_vertices, 4);
   for (uint32_t k = 0; k < 6; k++) {
     uint32_t v = m->indices[k];
-    cv_vec3 p = corner(m, k / 3, k % 3), n = v3(m->normals[v * 3], m->normals[v * 3 + 1],
-                                                m->normals[v * 3 + 2]);
-    if (p.x == 0) assert_vec(n, 0, 1, 0, 1e-5); /* on the fold: averaged */
-    else if (p.x > 0) assert_vec(n, -0.258819f, 0.965926f, 0, 1e-5);
-    else assert_vec(n, 0.258819f, 0.965926f, 0, 1e-5);
+    cv_vec3 p = corner(m, k / 3, k % 3),
+            n = v3(m->normals[v * 3], m->normals[v * 3 + 1], m->normals[v * 3 + 2]);
+    if (p.x == 0)
+      assert_vec(n, 0, 1, 0, 1e-5); /* on the fold: averaged */
+    else if (p.x > 0)
+      assert_vec(n, -0.258819f, 0.965926f, 0, 1e-5);
+    else
+      assert_vec(n, 0.258819f, 0.965926f, 0, 1e-5);
   }
   check_indices(s);
   cv_scene_free(s);
@@ -259,7 +262,7 @@ static void test_materials(void) {
   ASSERT_EQ(s->textures[m->normal_tex.texture].srgb, 0);
   ASSERT_NEAR(m->normal_scale, 0.5, 0);
   ASSERT_NEAR(m->normal_tex.uv_transform[5], 0, 0); /* identity without -s/-o */
-  m = material(s, "textured_again"); /* Kd with one value; a Windows path */
+  m = material(s, "textured_again");                /* Kd with one value; a Windows path */
   assert_vec(m->base_color, 0.5f, 0.5f, 0.5f, 0);
   ASSERT_EQ(m->base_color_tex.texture, material(s, "textured")->base_color_tex.texture);
 
@@ -273,8 +276,8 @@ static void test_ecs(void) {
   cv_scene *s = load_obj("valid/ecs/box.obj");
   ASSERT_EQ(triangles(s), 2);
   ASSERT_EQ(s->has_camera, 1);
-  assert_vec(v3(s->camera.position[0], s->camera.position[1], s->camera.position[2]), 0.5f, 1,
-             -3, 0);
+  assert_vec(v3(s->camera.position[0], s->camera.position[1], s->camera.position[2]), 0.5f, 1, -3,
+             0);
   assert_vec(v3(s->camera.forward[0], s->camera.forward[1], s->camera.forward[2]), 0, -1, 3.5f,
              1e-6);
   assert_vec(v3(s->camera.up[0], s->camera.up[1], s->camera.up[2]), 0, 1, 0, 0);
@@ -289,7 +292,7 @@ static void test_ecs(void) {
 /* --- invalid inputs -------------------------------------------------------- */
 
 typedef struct invalid_case {
-  const char *file;    /* in obj/invalid */
+  const char *file; /* in obj/invalid */
   int code;
   const char *source;  /* file the error must name; NULL = the OBJ itself */
   int line;            /* expected line, 0 = none */
@@ -346,8 +349,8 @@ static void expect_failure(const char *path, int code, const char *source, int l
   if (!strstr(buf, base)) CV_FAIL("%s: error does not name %s: %s", path, base, buf);
   if (strcmp(err.source, source) && !strstr(err.source, base))
     CV_FAIL("%s: error source is %s, expected %s", path, err.source, source);
-  if (line && err.line != line) CV_FAIL("%s: error at line %d, expected %d: %s", path, err.line,
-                                        line, buf);
+  if (line && err.line != line)
+    CV_FAIL("%s: error at line %d, expected %d: %s", path, err.line, line, buf);
   if (!strstr(err.message, message)) CV_FAIL("%s: message lacks '%s': %s", path, message, buf);
 }
 
@@ -357,8 +360,8 @@ static void test_invalid_folder(void) {
   for (size_t i = 0; i < NUM_INVALID; i++) {
     char path[4096], source[4096];
     snprintf(path, sizeof path, "%s/%s", dir, k_invalid[i].file);
-    snprintf(source, sizeof source, "%s/%s", dir, k_invalid[i].source ? k_invalid[i].source
-                                                                      : k_invalid[i].file);
+    snprintf(source, sizeof source, "%s/%s", dir,
+             k_invalid[i].source ? k_invalid[i].source : k_invalid[i].file);
     expect_failure(path, k_invalid[i].code, source, k_invalid[i].line, k_invalid[i].message);
   }
   /* Every .obj in the folder has an expectation above. */
@@ -371,7 +374,8 @@ static void test_invalid_folder(void) {
     if (n < 4 || strcmp(e->d_name + n - 4, ".obj")) continue;
     files++;
     int found = 0;
-    for (size_t i = 0; i < NUM_INVALID && !found; i++) found = !strcmp(k_invalid[i].file, e->d_name);
+    for (size_t i = 0; i < NUM_INVALID && !found; i++)
+      found = !strcmp(k_invalid[i].file, e->d_name);
     if (!found) {
       closedir(d);
       CV_FAIL("%s/%s has no expected error in k_invalid", dir, e->d_name);
@@ -462,7 +466,7 @@ static int test_shared_scenes(void) {
 
   s = load_shared(scenes, "stanford-bunny/stanford-bunny.obj", 69451);
   ASSERT_EQ(s->num_meshes, 1);
-  ASSERT_TRUE(s->meshes[0].normals != NULL); /* generated: the file has no vn */
+  ASSERT_TRUE(s->meshes[0].normals != NULL);       /* generated: the file has no vn */
   ASSERT_TRUE(s->meshes[0].num_vertices >= 34834); /* vertices faces use */
   printf("bunny: %u vertices after normal generation\n", s->meshes[0].num_vertices);
   ASSERT_TRUE(s->meshes[0].num_vertices < 38000); /* few crease splits */

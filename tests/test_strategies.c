@@ -27,8 +27,11 @@ static void compare(const char *label, const cv_scene *s, uint32_t spp) {
   cv_moments m[3];
   const char *names[3] = {"mis", "nee", "bsdf"};
   for (int k = 0; k < 3; k++) render(s, (cv_light_strategy)k, spp, &m[k]);
-  const int regions[5][4] = {{0, 0, W, H}, {0, 0, W / 2, H / 2}, {W / 2, 0, W, H / 2},
-                             {0, H / 2, W / 2, H}, {W / 2, H / 2, W, H}};
+  const int regions[5][4] = {{0, 0, W, H},
+                             {0, 0, W / 2, H / 2},
+                             {W / 2, 0, W, H / 2},
+                             {0, H / 2, W / 2, H},
+                             {W / 2, H / 2, W, H}};
   for (int r = 0; r < 5; r++)
     for (int c = 0; c < 3; c++) {
       double mean[3], se[3];
@@ -42,8 +45,8 @@ static void compare(const char *label, const cv_scene *s, uint32_t spp) {
         for (int b = a + 1; b < 3; b++) {
           double bar = 4.5 * sqrt(se[a] * se[a] + se[b] * se[b]) + 1e-6;
           if (fabs(mean[a] - mean[b]) > bar)
-            CV_FAIL("%s region %d channel %d: %s %.6f vs %s %.6f differ by more than %.6f", label, r,
-                    c, names[a], mean[a], names[b], mean[b], bar);
+            CV_FAIL("%s region %d channel %d: %s %.6f vs %s %.6f differ by more than %.6f", label,
+                    r, c, names[a], mean[a], names[b], mean[b], bar);
         }
     }
   for (int k = 0; k < 3; k++) cv_moments_free(&m[k]);

@@ -20,8 +20,8 @@ typedef struct blob {
 } blob;
 
 /* Simplified-API PNG of `format` (PNG_FORMAT_*), rows packed. */
-static blob encode_png(const void *pixels, int w, int h, png_uint_32 format,
-                       const void *colormap, int colormap_entries) {
+static blob encode_png(const void *pixels, int w, int h, png_uint_32 format, const void *colormap,
+                       int colormap_entries) {
   png_image img;
   memset(&img, 0, sizeof img);
   img.version = PNG_IMAGE_VERSION;
@@ -389,10 +389,14 @@ static void test_invalid_folder(void) {
     const char *file;
     int code;
   } expect[] = {
-      {"truncated.png", CV_EPARSE},    {"header_only.png", CV_EPARSE},
-      {"huge_dimensions.png", CV_ELIMIT}, {"bad_crc.png", CV_EPARSE},
-      {"bad_zlib.png", CV_EPARSE},     {"empty.png", CV_EPARSE},
-      {"not_an_image.png", CV_EUNSUPPORTED}, {"gif_signature.jpg", CV_EUNSUPPORTED},
+      {"truncated.png", CV_EPARSE},
+      {"header_only.png", CV_EPARSE},
+      {"huge_dimensions.png", CV_ELIMIT},
+      {"bad_crc.png", CV_EPARSE},
+      {"bad_zlib.png", CV_EPARSE},
+      {"empty.png", CV_EPARSE},
+      {"not_an_image.png", CV_EUNSUPPORTED},
+      {"gif_signature.jpg", CV_EUNSUPPORTED},
       {"garbage.jpg", CV_EPARSE},
   };
   size_t n = sizeof expect / sizeof expect[0];
@@ -434,7 +438,8 @@ static void test_srgb_decode(void) {
   }
   /* Every code of the table. */
   uint8_t ramp[256 * 4];
-  for (int i = 0; i < 256; i++) ramp[i * 4] = ramp[i * 4 + 1] = ramp[i * 4 + 2] = ramp[i * 4 + 3] = (uint8_t)i;
+  for (int i = 0; i < 256; i++)
+    ramp[i * 4] = ramp[i * 4 + 1] = ramp[i * 4 + 2] = ramp[i * 4 + 3] = (uint8_t)i;
   cv_texture t = make_tex(256, 1, 1, ramp);
   for (int i = 0; i < 256; i++) {
     float u = (i + 0.5f) / 256.0f; /* a texel centre: no blending */
@@ -454,7 +459,7 @@ static void test_bilinear_wrap_transform(void) {
   cv_texture t = make_tex(2, 1, 0, px);
   ASSERT_NEAR(sample(&t, NULL, 0.25f, 0.5f, 0), 0.0, 1e-6);
   ASSERT_NEAR(sample(&t, NULL, 0.75f, 0.5f, 0), 1.0, 1e-6);
-  ASSERT_NEAR(sample(&t, NULL, 0.5f, 0.5f, 0), 0.5, 1e-6);   /* midpoint */
+  ASSERT_NEAR(sample(&t, NULL, 0.5f, 0.5f, 0), 0.5, 1e-6); /* midpoint */
   ASSERT_NEAR(sample(&t, NULL, 0.375f, 0.1f, 0), 0.25, 1e-6);
   /* Wrap (repeat): u = 0 and 1 sit between texel 1 and texel 0. */
   ASSERT_NEAR(sample(&t, NULL, 0.0f, 0.5f, 0), 0.5, 1e-6);
@@ -500,7 +505,8 @@ static void test_bilinear_wrap_transform(void) {
 
   /* 3 x 3 bilinear in both axes. */
   uint8_t g[9 * 4];
-  for (int i = 0; i < 9; i++) g[i * 4] = g[i * 4 + 1] = g[i * 4 + 2] = g[i * 4 + 3] = (uint8_t)(i * 30);
+  for (int i = 0; i < 9; i++)
+    g[i * 4] = g[i * 4 + 1] = g[i * 4 + 2] = g[i * 4 + 3] = (uint8_t)(i * 30);
   cv_texture sq = make_tex(3, 3, 0, g);
   /* Halfway between texels (0,0), (1,0), (0,1), (1,1): mean of 0, 30, 90, 120. */
   ASSERT_NEAR(sample(&sq, NULL, 1.0f / 3.0f, 1.0f / 3.0f, 0), 60.0 / 255.0, 1e-5);

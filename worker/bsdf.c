@@ -68,7 +68,8 @@ void cv__bsdf_init(cv_bsdf *b, const cv_surface *surf, cv_vec3 wo) {
   b->eta = (outside || b->thin) ? ior : 1.0f / ior;
 
   float cos_o = cv_maxf(v3_dot(wo, ns), 0.0f);
-  float layer_f = b->layer_weight * (b->f0_dielectric + (1.0f - b->f0_dielectric) * schlick_weight(cos_o));
+  float layer_f =
+      b->layer_weight * (b->f0_dielectric + (1.0f - b->f0_dielectric) * schlick_weight(cos_o));
   b->diffuse = v3_scale(surf->base_color, (1.0f - metal) * (1.0f - t) * (1.0f - layer_f));
   cv_vec3 fo = spec_fresnel(b, cos_o);
   float w_spec = v3_luminance(fo);

@@ -12,28 +12,28 @@
 #include "shading.h"
 
 typedef struct cv_bsdf {
-  cv_frame frame;        /* shading frame, n facing the outgoing direction */
-  cv_vec3 ng;            /* geometric normal on the same side */
-  cv_vec3 diffuse;       /* albedo of the Lambertian lobe, weights applied */
-  cv_vec3 f0_metal;      /* metallic * base colour */
+  cv_frame frame;   /* shading frame, n facing the outgoing direction */
+  cv_vec3 ng;       /* geometric normal on the same side */
+  cv_vec3 diffuse;  /* albedo of the Lambertian lobe, weights applied */
+  cv_vec3 f0_metal; /* metallic * base colour */
   float metallic;
-  float f0_dielectric;   /* F0 of the dielectric specular layer */
-  float layer_weight;    /* (1-metallic)(1-transmission) specular */
-  float alpha;           /* GGX alpha */
+  float f0_dielectric; /* F0 of the dielectric specular layer */
+  float layer_weight;  /* (1-metallic)(1-transmission) specular */
+  float alpha;         /* GGX alpha */
   int spec_delta;
-  int lambert_only;      /* only the Lambertian lobe: the fast paths apply */
-  float trans_weight;    /* (1-metallic) transmission */
+  int lambert_only;   /* only the Lambertian lobe: the fast paths apply */
+  float trans_weight; /* (1-metallic) transmission */
   cv_vec3 trans_tint;
-  float eta;             /* n_transmitted / n_incident for the interface */
+  float eta; /* n_transmitted / n_incident for the interface */
   int thin;
   float p_diffuse, p_spec, p_trans;
-  cv_vec3 albedo;        /* feature for the denoiser */
+  cv_vec3 albedo; /* feature for the denoiser */
 } cv_bsdf;
 
 typedef struct cv_bsdf_sample {
-  cv_vec3 wi;      /* world direction */
-  cv_vec3 weight;  /* f |cos| / pdf */
-  float pdf;       /* solid-angle pdf (non-delta); 0 for delta samples */
+  cv_vec3 wi;     /* world direction */
+  cv_vec3 weight; /* f |cos| / pdf */
+  float pdf;      /* solid-angle pdf (non-delta); 0 for delta samples */
   int is_delta;
 } cv_bsdf_sample;
 

@@ -7,10 +7,10 @@
 
 typedef struct cv_hit {
   float t;
-  uint32_t mesh;  /* CV_HIT_NONE when nothing was hit */
+  uint32_t mesh; /* CV_HIT_NONE when nothing was hit */
   uint32_t prim;
-  float u, v;     /* barycentrics of vertices 1 and 2 */
-  cv_vec3 ng;     /* unnormalised geometric normal, Embree's orientation */
+  float u, v; /* barycentrics of vertices 1 and 2 */
+  cv_vec3 ng; /* unnormalised geometric normal, Embree's orientation */
 } cv_hit;
 
 #define CV_HIT_NONE 0xffffffffu

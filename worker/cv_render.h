@@ -37,11 +37,11 @@ typedef enum cv_environment_kind {
 } cv_environment_kind;
 
 typedef struct cv_scene_options {
-  int camera_index;        /* which camera of a file with several (glTF); 0 = first */
+  int camera_index; /* which camera of a file with several (glTF); 0 = first */
   cv_environment_kind environment;
-  float env_color[3];      /* CV_ENV_CONSTANT radiance or CV_ENV_MAP scale; default 1 */
-  const char *env_path;    /* borrowed, for CV_ENV_MAP */
-  int embree_threads;      /* threads for the BVH build; 0 = all cores */
+  float env_color[3];   /* CV_ENV_CONSTANT radiance or CV_ENV_MAP scale; default 1 */
+  const char *env_path; /* borrowed, for CV_ENV_MAP */
+  int embree_threads;   /* threads for the BVH build; 0 = all cores */
 } cv_scene_options;
 
 /* Defaults: first camera, auto environment, scale 1. */
@@ -85,13 +85,13 @@ typedef enum cv_light_strategy {
 } cv_light_strategy;
 
 typedef struct cv_render_settings {
-  int width, height;     /* full image size */
+  int width, height; /* full image size */
   uint64_t seed;
-  int max_depth;         /* path vertices with scattering, camera hit = 1; default 8 */
-  int rr_start_depth;    /* Russian roulette from this vertex on; default 3 */
+  int max_depth;      /* path vertices with scattering, camera hit = 1; default 8 */
+  int rr_start_depth; /* Russian roulette from this vertex on; default 3 */
   cv_light_strategy strategy;
-  int threads;           /* cv_render_image: 0 = all cores */
-  int tile_size;         /* cv_render_image: square tile side; default 16 */
+  int threads;   /* cv_render_image: 0 = all cores */
+  int tile_size; /* cv_render_image: square tile side; default 16 */
 } cv_render_settings;
 
 void cv_render_settings_default(cv_render_settings *s);
@@ -99,8 +99,8 @@ void cv_render_settings_default(cv_render_settings *s);
 /* Renders samples [sample_begin, sample_end) of every pixel of `out`'s
  * rectangle (which must lie inside width x height) on the calling thread and
  * adds them to `out` in sample order. Returns 0 or CV_EINVAL. */
-int cv_render_tile(const cv_scene *scene, const cv_render_settings *settings,
-                   uint32_t sample_begin, uint32_t sample_end, cv_moments *out);
+int cv_render_tile(const cv_scene *scene, const cv_render_settings *settings, uint32_t sample_begin,
+                   uint32_t sample_end, cv_moments *out);
 
 /* Progress callback: tiles done of total; return non-zero to cancel. */
 typedef int (*cv_render_progress_cb)(void *user, uint64_t done, uint64_t total);

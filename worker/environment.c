@@ -62,8 +62,10 @@ int cv__environment_from_image(int width, int height, float *rgb, cv_environment
   if (!env || !weights || !row_weights || !env->row_cdf || !env->col_cdf) {
     free(weights);
     free(row_weights);
-    if (env) cv__environment_free(env);
-    else free(rgb);
+    if (env)
+      cv__environment_free(env);
+    else
+      free(rgb);
     return CV_ENOMEM;
   }
   double weighted_sum = 0.0, solid_angle = 0.0;
@@ -92,8 +94,10 @@ static int search_cdf(const float *cdf, int n, float u) {
   int lo = 0, hi = n - 1;
   while (lo < hi) {
     int mid = (lo + hi + 1) / 2;
-    if (cdf[mid] <= u) lo = mid;
-    else hi = mid - 1;
+    if (cdf[mid] <= u)
+      lo = mid;
+    else
+      hi = mid - 1;
   }
   return lo;
 }
@@ -187,7 +191,8 @@ static int scene_lights_itself(const cv_scene *s) {
     double area = 0.0;
     for (uint32_t k = 0; k < mesh->num_triangles; k++) {
       const uint32_t *idx = &mesh->indices[3 * (size_t)k];
-      const float *a = &mesh->positions[3 * (size_t)idx[0]], *b = &mesh->positions[3 * (size_t)idx[1]],
+      const float *a = &mesh->positions[3 * (size_t)idx[0]],
+                  *b = &mesh->positions[3 * (size_t)idx[1]],
                   *c = &mesh->positions[3 * (size_t)idx[2]];
       cv_vec3 n = v3_cross(v3(b[0] - a[0], b[1] - a[1], b[2] - a[2]),
                            v3(c[0] - a[0], c[1] - a[1], c[2] - a[2]));
@@ -251,30 +256,32 @@ int cv__environment_setup(cv_scene *s, const cv_scene_options *opt, cv_error *er
   int w = 1, h = 1;
   float *rgb = NULL;
   switch (kind) {
-  case CV_ENV_NONE: return CV_OK;
-  case CV_ENV_CONSTANT:
-    rgb = malloc(3 * sizeof(float));
-    if (rgb) memcpy(rgb, &scale, sizeof scale);
-    break;
-  case CV_ENV_SKY:
-    w = 64;
-    h = 32;
-    rgb = make_default_sky(w, h);
-    break;
-  case CV_ENV_MAP: {
-    if (!opt->env_path) return cv_error_set(err, CV_EINVAL, NULL, 0, "no environment map given");
-    int rc = load_map(opt->env_path, &w, &h, &rgb, err);
-    if (rc) return rc;
-    for (size_t i = 0; i < (size_t)w * h; i++) {
-      rgb[3 * i] *= scale.x;
-      rgb[3 * i + 1] *= scale.y;
-      rgb[3 * i + 2] *= scale.z;
-      for (int c = 0; c < 3; c++)
-        if (!(rgb[3 * i + c] >= 0.0f) || !isfinite(rgb[3 * i + c])) rgb[3 * i + c] = 0.0f;
+    case CV_ENV_NONE:
+      return CV_OK;
+    case CV_ENV_CONSTANT:
+      rgb = malloc(3 * sizeof(float));
+      if (rgb) memcpy(rgb, &scale, sizeof scale);
+      break;
+    case CV_ENV_SKY:
+      w = 64;
+      h = 32;
+      rgb = make_default_sky(w, h);
+      break;
+    case CV_ENV_MAP: {
+      if (!opt->env_path) return cv_error_set(err, CV_EINVAL, NULL, 0, "no environment map given");
+      int rc = load_map(opt->env_path, &w, &h, &rgb, err);
+      if (rc) return rc;
+      for (size_t i = 0; i < (size_t)w * h; i++) {
+        rgb[3 * i] *= scale.x;
+        rgb[3 * i + 1] *= scale.y;
+        rgb[3 * i + 2] *= scale.z;
+        for (int c = 0; c < 3; c++)
+          if (!(rgb[3 * i + c] >= 0.0f) || !isfinite(rgb[3 * i + c])) rgb[3 * i + c] = 0.0f;
+      }
+      break;
     }
-    break;
-  }
-  default: return cv_error_set(err, CV_EINVAL, NULL, 0, "unknown environment kind %d", kind);
+    default:
+      return cv_error_set(err, CV_EINVAL, NULL, 0, "unknown environment kind %d", kind);
   }
   if (!rgb) return cv_error_set(err, CV_ENOMEM, NULL, 0, "out of memory");
   if (cv__environment_from_image(w, h, rgb, &s->environment))

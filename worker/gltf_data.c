@@ -39,11 +39,13 @@ int cv__gltf_resolve_uri(cv__gltf *g, const char *uri, const char *what, char *o
   if (*p == ':' && p > uri)
     return cv__gltf_fail(g, CV_EUNSUPPORTED,
                          "%s: uri '%.64s' has a scheme; only relative file paths and data: "
-                         "URIs are supported", what, uri);
+                         "URIs are supported",
+                         what, uri);
   if (uri[0] == '/' || uri[0] == '\\')
     return cv__gltf_fail(g, CV_EUNSUPPORTED,
                          "%s: uri '%.64s' is an absolute path; glTF files must refer to files "
-                         "relative to themselves", what, uri);
+                         "relative to themselves",
+                         what, uri);
   size_t n = 0;
   if (g->dir[0]) {
     int k = snprintf(out, out_size, "%s/", g->dir);
@@ -89,8 +91,7 @@ int cv__gltf_decode_data_uri(cv__gltf *g, const char *uri, const char *what, uin
   const char *src = comma + 1;
   size_t len = strlen(src);
   while (len > 0 && src[len - 1] == '=') len--;
-  if (len % 4 == 1)
-    return cv__gltf_fail(g, CV_EPARSE, "%s: base64 payload has a bad length", what);
+  if (len % 4 == 1) return cv__gltf_fail(g, CV_EPARSE, "%s: base64 payload has a bad length", what);
   size_t cap = len / 4 * 3 + 3;
   uint8_t *data = malloc(cap ? cap : 1);
   if (!data) return cv__gltf_fail(g, CV_ENOMEM, "%s: out of memory for a data: URI", what);
@@ -101,8 +102,8 @@ int cv__gltf_decode_data_uri(cv__gltf *g, const char *uri, const char *what, uin
     int v = base64_value((unsigned char)src[i]);
     if (v < 0) {
       free(data);
-      return cv__gltf_fail(g, CV_EPARSE, "%s: invalid base64 character at payload offset %zu",
-                           what, i);
+      return cv__gltf_fail(g, CV_EPARSE, "%s: invalid base64 character at payload offset %zu", what,
+                           i);
     }
     acc = (acc << 6) | (uint32_t)v;
     bits += 6;
@@ -159,8 +160,8 @@ static int buffer_get(cv__gltf *g, int64_t index, const char *what, const uint8_
     b->data = b->owned;
   }
   if (have < length)
-    return cv__gltf_fail(g, CV_EPARSE, "%s: byteLength is %llu but only %zu bytes are there",
-                         name, (unsigned long long)length, have);
+    return cv__gltf_fail(g, CV_EPARSE, "%s: byteLength is %llu but only %zu bytes are there", name,
+                         (unsigned long long)length, have);
   b->size = (size_t)length;
   b->loaded = 1;
   *data = b->data;
@@ -169,8 +170,8 @@ static int buffer_get(cv__gltf *g, int64_t index, const char *what, const uint8_
 }
 
 /* A buffer view's bytes and stride (0 = tightly packed). */
-static int view_get(cv__gltf *g, int64_t view, const char *what, const uint8_t **data,
-                    size_t *size, size_t *stride) {
+static int view_get(cv__gltf *g, int64_t view, const char *what, const uint8_t **data, size_t *size,
+                    size_t *stride) {
   char name[48];
   snprintf(name, sizeof name, "bufferViews[%lld]", (long long)view);
   json_t *obj;
@@ -194,7 +195,8 @@ static int view_get(cv__gltf *g, int64_t view, const char *what, const uint8_t *
   if (offset > bsize || length > bsize - offset)
     return cv__gltf_fail(g, CV_EPARSE,
                          "%s (used by %s): bytes %llu..%llu run past the end of buffers[%lld] "
-                         "(%zu bytes)", name, what, (unsigned long long)offset,
+                         "(%zu bytes)",
+                         name, what, (unsigned long long)offset,
                          (unsigned long long)(offset + length), (long long)buffer, bsize);
   *data = bytes + offset;
   *size = (size_t)length;
@@ -222,19 +224,26 @@ typedef struct acc_info {
 
 static int component_size(int type) {
   switch (type) {
-  case GLTF_BYTE:
-  case GLTF_UNSIGNED_BYTE: return 1;
-  case GLTF_SHORT:
-  case GLTF_UNSIGNED_SHORT: return 2;
-  case GLTF_UNSIGNED_INT:
-  case GLTF_FLOAT: return 4;
-  default: return 0;
+    case GLTF_BYTE:
+    case GLTF_UNSIGNED_BYTE:
+      return 1;
+    case GLTF_SHORT:
+    case GLTF_UNSIGNED_SHORT:
+      return 2;
+    case GLTF_UNSIGNED_INT:
+    case GLTF_FLOAT:
+      return 4;
+    default:
+      return 0;
   }
 }
 
 static int type_components(const char *type) {
-  static const struct { const char *name; int n; } types[] = {
-      {"SCALAR", 1}, {"VEC2", 2}, {"VEC3", 3}, {"VEC4", 4}, {"MAT2", 4}, {"MAT3", 9}, {"MAT4", 16}};
+  static const struct {
+    const char *name;
+    int n;
+  } types[] = {{"SCALAR", 1}, {"VEC2", 2}, {"VEC3", 3}, {"VEC4", 4},
+               {"MAT2", 4},   {"MAT3", 9}, {"MAT4", 16}};
   for (size_t i = 0; i < sizeof types / sizeof types[0]; i++)
     if (strcmp(type, types[i].name) == 0) return types[i].n;
   return 0;
@@ -271,15 +280,19 @@ static int accessor_info(cv__gltf *g, int64_t index, const char *what, acc_info 
   a->ncomp = json_is_string(type) ? type_components(json_string_value(type)) : 0;
   if (!a->ncomp) return cv__gltf_fail(g, CV_EPARSE, "%s: type is missing or unknown", a->name);
   if (strncmp(json_string_value(type), "MAT", 3) == 0)
-    return cv__gltf_fail(g, CV_EUNSUPPORTED, "%s (used by %s): matrix accessors are not used by "
-                         "geometry", a->name, what);
+    return cv__gltf_fail(g, CV_EUNSUPPORTED,
+                         "%s (used by %s): matrix accessors are not used by "
+                         "geometry",
+                         a->name, what);
   json_t *norm = json_object_get(obj, "normalized");
   if (norm && !json_is_boolean(norm))
     return cv__gltf_fail(g, CV_EPARSE, "%s: normalized is not a boolean", a->name);
   a->normalized = norm && json_is_true(norm);
   if (a->normalized && (a->comp_type == GLTF_FLOAT || a->comp_type == GLTF_UNSIGNED_INT))
-    return cv__gltf_fail(g, CV_EPARSE, "%s: normalized is only allowed for 8- and 16-bit "
-                         "components", a->name);
+    return cv__gltf_fail(g, CV_EPARSE,
+                         "%s: normalized is only allowed for 8- and 16-bit "
+                         "components",
+                         a->name);
   a->elem_size = (size_t)a->comp_size * (size_t)a->ncomp;
   int64_t view;
   if ((rc = cv__gltf_get_index(g, obj, "bufferView", g->n_views, a->name, &view))) return rc;
@@ -288,9 +301,10 @@ static int accessor_info(cv__gltf *g, int64_t index, const char *what, acc_info 
     size_t size, stride;
     if ((rc = view_get(g, view, a->name, &data, &size, &stride))) return rc;
     if (stride && stride < a->elem_size)
-      return cv__gltf_fail(g, CV_EPARSE, "%s: bufferViews[%lld] byteStride %zu is smaller than "
-                           "an element (%zu bytes)", a->name, (long long)view, stride,
-                           a->elem_size);
+      return cv__gltf_fail(g, CV_EPARSE,
+                           "%s: bufferViews[%lld] byteStride %zu is smaller than "
+                           "an element (%zu bytes)",
+                           a->name, (long long)view, stride, a->elem_size);
     a->stride = stride ? stride : a->elem_size;
     if (!span_fits(offset, count, a->stride, a->elem_size, size))
       return cv__gltf_fail(g, CV_EPARSE,
@@ -318,31 +332,32 @@ int cv__gltf_accessor_count(cv__gltf *g, int64_t acc, const char *what, uint32_t
 
 static double read_component(const uint8_t *p, int type, int normalized) {
   switch (type) {
-  case GLTF_BYTE: {
-    int8_t v = (int8_t)p[0];
-    return normalized ? fmax(v / 127.0, -1.0) : v;
-  }
-  case GLTF_UNSIGNED_BYTE: return normalized ? p[0] / 255.0 : p[0];
-  case GLTF_SHORT: {
-    int16_t v;
-    memcpy(&v, p, 2);
-    return normalized ? fmax(v / 32767.0, -1.0) : v;
-  }
-  case GLTF_UNSIGNED_SHORT: {
-    uint16_t v;
-    memcpy(&v, p, 2);
-    return normalized ? v / 65535.0 : v;
-  }
-  case GLTF_UNSIGNED_INT: {
-    uint32_t v;
-    memcpy(&v, p, 4);
-    return v;
-  }
-  default: {
-    float v;
-    memcpy(&v, p, 4);
-    return v;
-  }
+    case GLTF_BYTE: {
+      int8_t v = (int8_t)p[0];
+      return normalized ? fmax(v / 127.0, -1.0) : v;
+    }
+    case GLTF_UNSIGNED_BYTE:
+      return normalized ? p[0] / 255.0 : p[0];
+    case GLTF_SHORT: {
+      int16_t v;
+      memcpy(&v, p, 2);
+      return normalized ? fmax(v / 32767.0, -1.0) : v;
+    }
+    case GLTF_UNSIGNED_SHORT: {
+      uint16_t v;
+      memcpy(&v, p, 2);
+      return normalized ? v / 65535.0 : v;
+    }
+    case GLTF_UNSIGNED_INT: {
+      uint32_t v;
+      memcpy(&v, p, 4);
+      return v;
+    }
+    default: {
+      float v;
+      memcpy(&v, p, 4);
+      return v;
+    }
   }
 }
 
@@ -359,8 +374,8 @@ static void store_element(const acc_info *a, const uint8_t *src, void *out, size
     return;
   }
   for (int c = 0; c < a->ncomp; c++)
-    dst[c] = (float)read_component(src + (size_t)c * (size_t)a->comp_size, a->comp_type,
-                                   a->normalized);
+    dst[c] =
+        (float)read_component(src + (size_t)c * (size_t)a->comp_size, a->comp_type, a->normalized);
 }
 
 static int apply_sparse(cv__gltf *g, const acc_info *a, void *out, int as_index) {
@@ -396,8 +411,8 @@ static int apply_sparse(cv__gltf *g, const acc_info *a, void *out, int as_index)
     return rc;
   if (!span_fits(ioff, count, (uint64_t)isize, (uint64_t)isize, isz) ||
       !span_fits(voff, count, a->elem_size, a->elem_size, vsz))
-    return cv__gltf_fail(g, CV_EPARSE, "%s: %llu indices or values run past their bufferView",
-                         name, (unsigned long long)count);
+    return cv__gltf_fail(g, CV_EPARSE, "%s: %llu indices or values run past their bufferView", name,
+                         (unsigned long long)count);
   for (uint64_t k = 0; k < count; k++) {
     uint32_t target = (uint32_t)read_component(idata + ioff + k * (uint64_t)isize, (int)itype, 0);
     if (target >= a->count)
@@ -451,8 +466,8 @@ static int accessor_decode(cv__gltf *g, int64_t acc, int ncomp, int as_index, co
   return CV_OK;
 }
 
-int cv__gltf_accessor_floats(cv__gltf *g, int64_t acc, int ncomp, const char *what,
-                             float **out, uint32_t *count) {
+int cv__gltf_accessor_floats(cv__gltf *g, int64_t acc, int ncomp, const char *what, float **out,
+                             uint32_t *count) {
   void *p;
   int rc = accessor_decode(g, acc, ncomp, 0, what, &p, count);
   *out = p;

@@ -40,26 +40,26 @@ enum {
 };
 
 typedef struct cv__gltf {
-  cv_scene *s;          /* borrowed: the scene being filled */
-  cv_error *err;        /* borrowed, may be NULL */
-  const char *path;     /* borrowed: the .gltf/.glb, named in every message */
-  char dir[4096];       /* directory of path, "" for the current one */
-  json_t *root;         /* owned */
-  uint8_t *file;        /* owned: the whole .glb (NULL for .gltf once parsed) */
+  cv_scene *s;      /* borrowed: the scene being filled */
+  cv_error *err;    /* borrowed, may be NULL */
+  const char *path; /* borrowed: the .gltf/.glb, named in every message */
+  char dir[4096];   /* directory of path, "" for the current one */
+  json_t *root;     /* owned */
+  uint8_t *file;    /* owned: the whole .glb (NULL for .gltf once parsed) */
   size_t file_size;
-  const uint8_t *bin;   /* borrowed from file: the GLB BIN chunk, NULL if none */
+  const uint8_t *bin; /* borrowed from file: the GLB BIN chunk, NULL if none */
   size_t bin_size;
 
   /* Top-level arrays (borrowed; NULL when absent) and their sizes. */
-  json_t *buffers, *views, *accessors, *meshes, *nodes, *materials, *textures, *images,
-      *samplers, *cameras, *lights;
-  size_t n_buffers, n_views, n_accessors, n_meshes, n_nodes, n_materials, n_textures,
-      n_images, n_samplers, n_cameras, n_lights;
+  json_t *buffers, *views, *accessors, *meshes, *nodes, *materials, *textures, *images, *samplers,
+      *cameras, *lights;
+  size_t n_buffers, n_views, n_accessors, n_meshes, n_nodes, n_materials, n_textures, n_images,
+      n_samplers, n_cameras, n_lights;
 
-  cv__gltf_buffer *buf;    /* owned, n_buffers slots, loaded on first use */
-  uint32_t *material_map;  /* owned: glTF material -> scene material */
+  cv__gltf_buffer *buf;     /* owned, n_buffers slots, loaded on first use */
+  uint32_t *material_map;   /* owned: glTF material -> scene material */
   int64_t default_material; /* scene index of the glTF default material, -1 until needed */
-  int32_t *image_map;      /* owned: 2 * image + srgb -> scene texture, -1 until loaded */
+  int32_t *image_map;       /* owned: 2 * image + srgb -> scene texture, -1 until loaded */
   uint64_t total_triangles, total_vertices;
   size_t camera_cap;
   unsigned warned;
@@ -80,21 +80,21 @@ int cv__gltf_integral(json_t *v, long long *out);
 
 /* Reads optional index `key` of obj into *out (-1 when absent): it must be an
  * integer in [0, limit). what names obj in messages ("meshes[2]"). */
-int cv__gltf_get_index(cv__gltf *g, json_t *obj, const char *key, size_t limit,
-                       const char *what, int64_t *out);
+int cv__gltf_get_index(cv__gltf *g, json_t *obj, const char *key, size_t limit, const char *what,
+                       int64_t *out);
 
 /* Reads optional non-negative integer `key` (default def) bounded by max. */
 int cv__gltf_get_uint(cv__gltf *g, json_t *obj, const char *key, uint64_t def, uint64_t max,
                       const char *what, uint64_t *out);
 
 /* Reads optional finite number `key` (default def). */
-int cv__gltf_get_number(cv__gltf *g, json_t *obj, const char *key, double def,
-                        const char *what, double *out);
+int cv__gltf_get_number(cv__gltf *g, json_t *obj, const char *key, double def, const char *what,
+                        double *out);
 
 /* Reads optional array `key` of exactly n finite numbers; out keeps its
  * defaults when absent. */
-int cv__gltf_get_numbers(cv__gltf *g, json_t *obj, const char *key, size_t n,
-                         const char *what, double *out);
+int cv__gltf_get_numbers(cv__gltf *g, json_t *obj, const char *key, size_t n, const char *what,
+                         double *out);
 
 /* The object at index i of arr (i already range-checked), or an error if
  * it is not an object. */
@@ -123,8 +123,8 @@ int cv__gltf_view_bytes(cv__gltf *g, int64_t view, const char *what, const uint8
 /* Decodes accessor `acc` (SCALAR..VEC4, any component type, sparse applied)
  * into a new float array of count * ncomp values; its type must have ncomp
  * components. Normalized integers map to [0,1] / [-1,1]. */
-int cv__gltf_accessor_floats(cv__gltf *g, int64_t acc, int ncomp, const char *what,
-                             float **out, uint32_t *count);
+int cv__gltf_accessor_floats(cv__gltf *g, int64_t acc, int ncomp, const char *what, float **out,
+                             uint32_t *count);
 
 /* Decodes a SCALAR unsigned-integer accessor (indices) into a new array. */
 int cv__gltf_accessor_indices(cv__gltf *g, int64_t acc, const char *what, uint32_t **out,

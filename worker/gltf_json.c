@@ -48,8 +48,8 @@ int cv__gltf_integral(json_t *v, long long *out) {
   return 0;
 }
 
-int cv__gltf_get_index(cv__gltf *g, json_t *obj, const char *key, size_t limit,
-                       const char *what, int64_t *out) {
+int cv__gltf_get_index(cv__gltf *g, json_t *obj, const char *key, size_t limit, const char *what,
+                       int64_t *out) {
   *out = -1;
   json_t *v = json_object_get(obj, key);
   if (!v) return CV_OK;
@@ -57,8 +57,8 @@ int cv__gltf_get_index(cv__gltf *g, json_t *obj, const char *key, size_t limit,
   if (!cv__gltf_integral(v, &i))
     return cv__gltf_fail(g, CV_EPARSE, "%s.%s is not an integer", what, key);
   if (i < 0 || (unsigned long long)i >= limit)
-    return cv__gltf_fail(g, CV_EPARSE, "%s.%s = %lld is out of range (%zu available)", what, key,
-                         i, limit);
+    return cv__gltf_fail(g, CV_EPARSE, "%s.%s = %lld is out of range (%zu available)", what, key, i,
+                         limit);
   *out = i;
   return CV_OK;
 }
@@ -78,8 +78,8 @@ int cv__gltf_get_uint(cv__gltf *g, json_t *obj, const char *key, uint64_t def, u
   return CV_OK;
 }
 
-int cv__gltf_get_number(cv__gltf *g, json_t *obj, const char *key, double def,
-                        const char *what, double *out) {
+int cv__gltf_get_number(cv__gltf *g, json_t *obj, const char *key, double def, const char *what,
+                        double *out) {
   *out = def;
   json_t *v = json_object_get(obj, key);
   if (!v) return CV_OK;
@@ -89,8 +89,8 @@ int cv__gltf_get_number(cv__gltf *g, json_t *obj, const char *key, double def,
   return CV_OK;
 }
 
-int cv__gltf_get_numbers(cv__gltf *g, json_t *obj, const char *key, size_t n,
-                         const char *what, double *out) {
+int cv__gltf_get_numbers(cv__gltf *g, json_t *obj, const char *key, size_t n, const char *what,
+                         double *out) {
   json_t *v = json_object_get(obj, key);
   if (!v) return CV_OK;
   if (!json_is_array(v) || json_array_size(v) != n)

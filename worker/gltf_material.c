@@ -97,8 +97,7 @@ static int texture_transform(cv__gltf *g, json_t *ext, const char *what, cv_text
 }
 
 /* A textureInfo object -> texture reference (texture none if absent). */
-static int texture_ref(cv__gltf *g, json_t *info, int srgb, const char *what,
-                       cv_texture_ref *out) {
+static int texture_ref(cv__gltf *g, json_t *info, int srgb, const char *what, cv_texture_ref *out) {
   *out = cv__texture_ref_none();
   if (!info) return CV_OK;
   if (!json_is_object(info)) return cv__gltf_fail(g, CV_EPARSE, "%s is not an object", what);
@@ -194,7 +193,8 @@ static int material_extensions(cv__gltf *g, json_t *ext, const char *what, cv_ma
         colour[0] != 1.0 || colour[1] != 1.0 || colour[2] != 1.0)
       cv__gltf_warn(g, CV_GLTF_WARN_SPECULAR_TEX,
                     "%s: KHR_materials_specular textures and colour are ignored (only "
-                    "specularFactor is used)", what);
+                    "specularFactor is used)",
+                    what);
   }
   if (object_member(ext, "KHR_materials_clearcoat"))
     cv__gltf_warn(g, CV_GLTF_WARN_CLEARCOAT, "%s: KHR_materials_clearcoat is ignored", what);
@@ -203,9 +203,12 @@ static int material_extensions(cv__gltf *g, json_t *ext, const char *what, cv_ma
   const char *key;
   json_t *value;
   json_object_foreach(ext, key, value) {
-    static const char *known[] = {"KHR_materials_emissive_strength", "KHR_materials_transmission",
-                                  "KHR_materials_ior", "KHR_materials_volume",
-                                  "KHR_materials_specular", "KHR_materials_clearcoat",
+    static const char *known[] = {"KHR_materials_emissive_strength",
+                                  "KHR_materials_transmission",
+                                  "KHR_materials_ior",
+                                  "KHR_materials_volume",
+                                  "KHR_materials_specular",
+                                  "KHR_materials_clearcoat",
                                   "KHR_materials_sheen"};
     int found = 0;
     for (size_t k = 0; k < sizeof known / sizeof known[0]; k++) found |= !strcmp(key, known[k]);
@@ -269,9 +272,9 @@ static int load_material(cv__gltf *g, size_t index, cv_material *m) {
   json_t *ext = json_object_get(obj, "extensions");
   if (json_is_object(ext) && (rc = material_extensions(g, ext, what, m, &strength, &thickness)))
     return rc;
-  m->emission = v3((float)fmax(emissive[0], 0.0) * strength,
-                   (float)fmax(emissive[1], 0.0) * strength,
-                   (float)fmax(emissive[2], 0.0) * strength);
+  m->emission =
+      v3((float)fmax(emissive[0], 0.0) * strength, (float)fmax(emissive[1], 0.0) * strength,
+         (float)fmax(emissive[2], 0.0) * strength);
   /* KHR_materials_volume: without a thickness the surface is infinitely thin. */
   m->thin_walled = (m->transmission > 0.0f && !(thickness > 0.0)) ? 1 : 0;
   return CV_OK;

@@ -26,7 +26,8 @@ void cv__render_context_init(cv_render_context *ctx, const cv_scene *scene,
   ctx->cam_up = v3_scale(up, tan_half);
   cv_vec3 center = v3_scale(v3_add(scene->bounds_min, scene->bounds_max), 0.5f);
   float radius = 0.5f * v3_length(v3_sub(scene->bounds_max, scene->bounds_min));
-  float extent = cv_maxf(v3_max_component(v3_max(v3_neg(scene->bounds_min), scene->bounds_max)), 0.0f);
+  float extent =
+      cv_maxf(v3_max_component(v3_max(v3_neg(scene->bounds_min), scene->bounds_max)), 0.0f);
   /* Float spacing grows with |p| and the scene's own scale sets how close
    * surfaces may be: offset by a small fraction of both. */
   ctx->ray_epsilon = cv_maxf(1e-5f * (radius + extent), 1e-9f);
@@ -63,8 +64,7 @@ static cv_vec3 next_event(const cv_render_context *ctx, const cv_surface *surf, 
   if (v3_is_zero(f)) return v3s(0.0f);
   cv_vec3 org = offset_origin(ctx, surf->p, b->ng, ls.wi);
   float tfar = isfinite(ls.distance) ? ls.distance - 2.0f * ctx->ray_epsilon : INFINITY;
-  if (tfar <= 0.0f || cv__bvh_occluded(ctx->scene->bvh, org, ls.wi, 0.0f, tfar))
-    return v3s(0.0f);
+  if (tfar <= 0.0f || cv__bvh_occluded(ctx->scene->bvh, org, ls.wi, 0.0f, tfar)) return v3s(0.0f);
   float w = (ls.is_delta || ctx->settings->strategy == CV_STRATEGY_NEE_ONLY)
                 ? 1.0f
                 : power_heuristic(ls.pdf, bsdf_pdf);
@@ -100,7 +100,8 @@ void cv__trace_sample(const cv_render_context *ctx, uint32_t x, uint32_t y, uint
       if (!v3_is_zero(le)) {
         float w = 1.0f;
         if (!specular_bounce) {
-          if (strategy == CV_STRATEGY_NEE_ONLY) w = 0.0f;
+          if (strategy == CV_STRATEGY_NEE_ONLY)
+            w = 0.0f;
           else if (strategy == CV_STRATEGY_MIS)
             w = power_heuristic(prev_pdf, cv__light_pdf_environment(scene, dir));
         }
@@ -121,10 +122,11 @@ void cv__trace_sample(const cv_render_context *ctx, uint32_t x, uint32_t y, uint
     if (!v3_is_zero(surf.emission)) {
       float w = 1.0f;
       if (!specular_bounce) {
-        if (strategy == CV_STRATEGY_NEE_ONLY) w = 0.0f;
+        if (strategy == CV_STRATEGY_NEE_ONLY)
+          w = 0.0f;
         else if (strategy == CV_STRATEGY_MIS)
-          w = power_heuristic(prev_pdf, cv__light_pdf_triangle(scene, hit.mesh, hit.prim, prev_p,
-                                                               surf.p, surf.ng));
+          w = power_heuristic(
+              prev_pdf, cv__light_pdf_triangle(scene, hit.mesh, hit.prim, prev_p, surf.p, surf.ng));
       }
       radiance = v3_add(radiance, v3_scale(v3_mul(beta, surf.emission), w));
     }

@@ -9,8 +9,8 @@ typedef struct cv_render_context {
   const cv_scene *scene;
   const cv_render_settings *settings;
   cv_vec3 cam_pos, cam_forward, cam_right, cam_up; /* right/up scaled by the fov */
-  float ray_epsilon;  /* self-intersection offset, relative to the scene's size */
-  float far_depth;    /* depth feature of a pixel that sees no surface */
+  float ray_epsilon; /* self-intersection offset, relative to the scene's size */
+  float far_depth;   /* depth feature of a pixel that sees no surface */
 } cv_render_context;
 
 void cv__render_context_init(cv_render_context *ctx, const cv_scene *scene,

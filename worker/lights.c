@@ -19,11 +19,11 @@ typedef struct light_entry {
 struct cv_light_table {
   uint32_t count;
   light_entry *entries;
-  float *cdf;   /* count+1 */
-  float *pmf;   /* count */
+  float *cdf; /* count+1 */
+  float *pmf; /* count */
   uint64_t emissive_triangles;
   uint32_t first_triangle_entry; /* triangle entries follow the punctual ones */
-  int64_t environment_entry; /* -1 if none */
+  int64_t environment_entry;     /* -1 if none */
   float scene_radius;
 };
 
@@ -133,8 +133,10 @@ static uint32_t pick_entry(const cv_light_table *t, float u) {
   uint32_t lo = 0, hi = t->count - 1;
   while (lo < hi) {
     uint32_t mid = (lo + hi + 1) / 2;
-    if (t->cdf[mid] <= u) lo = mid;
-    else hi = mid - 1;
+    if (t->cdf[mid] <= u)
+      lo = mid;
+    else
+      hi = mid - 1;
   }
   /* Skip zero-probability entries that share a CDF value. */
   while (t->pmf[lo] <= 0.0f && lo + 1 < t->count) lo++;
@@ -184,36 +186,37 @@ int cv__light_sample(const cv_scene *s, cv_vec3 p, float u_select, float u1, flo
   if (!(select > 0.0f)) return 0;
   out->is_delta = 0;
   switch (e->kind) {
-  case ENTRY_PUNCTUAL:
-    out->is_delta = 1;
-    out->pdf = select;
-    return sample_punctual(&s->lights[e->index], p, out);
-  case ENTRY_TRIANGLE: {
-    float b1, b2, area;
-    sample_triangle_barycentrics(u1, u2, &b1, &b2);
-    cv_vec3 lp, ln;
-    cv__triangle_point(&s->meshes[e->mesh], e->index, b1, b2, &lp, &ln, &area);
-    cv_vec3 d = v3_sub(lp, p);
-    float dist2 = v3_dot(d, d);
-    if (!(dist2 > 0.0f) || !(area > 0.0f)) return 0;
-    float dist = sqrtf(dist2);
-    out->wi = v3_scale(d, 1.0f / dist);
-    float cos_light = fabsf(v3_dot(ln, out->wi));
-    if (cos_light < 1e-7f) return 0;
-    out->distance = dist;
-    out->pdf = select * dist2 / (cos_light * area);
-    out->radiance = cv__surface_emission(s, e->mesh, e->index, b1, b2);
-    return !v3_is_zero(out->radiance);
-  }
-  case ENTRY_ENVIRONMENT: {
-    float pdf;
-    out->radiance = cv__environment_sample(s->environment, u1, u2, &out->wi, &pdf);
-    if (!(pdf > 0.0f)) return 0;
-    out->distance = INFINITY;
-    out->pdf = select * pdf;
-    return 1;
-  }
-  default: return 0;
+    case ENTRY_PUNCTUAL:
+      out->is_delta = 1;
+      out->pdf = select;
+      return sample_punctual(&s->lights[e->index], p, out);
+    case ENTRY_TRIANGLE: {
+      float b1, b2, area;
+      sample_triangle_barycentrics(u1, u2, &b1, &b2);
+      cv_vec3 lp, ln;
+      cv__triangle_point(&s->meshes[e->mesh], e->index, b1, b2, &lp, &ln, &area);
+      cv_vec3 d = v3_sub(lp, p);
+      float dist2 = v3_dot(d, d);
+      if (!(dist2 > 0.0f) || !(area > 0.0f)) return 0;
+      float dist = sqrtf(dist2);
+      out->wi = v3_scale(d, 1.0f / dist);
+      float cos_light = fabsf(v3_dot(ln, out->wi));
+      if (cos_light < 1e-7f) return 0;
+      out->distance = dist;
+      out->pdf = select * dist2 / (cos_light * area);
+      out->radiance = cv__surface_emission(s, e->mesh, e->index, b1, b2);
+      return !v3_is_zero(out->radiance);
+    }
+    case ENTRY_ENVIRONMENT: {
+      float pdf;
+      out->radiance = cv__environment_sample(s->environment, u1, u2, &out->wi, &pdf);
+      if (!(pdf > 0.0f)) return 0;
+      out->distance = INFINITY;
+      out->pdf = select * pdf;
+      return 1;
+    }
+    default:
+      return 0;
   }
 }
 

@@ -14,7 +14,7 @@
 #include <stdint.h>
 #include <stdio.h>
 
-#define OBJ_MAX_LINE (64u << 20)   /* one logical line, continuations included */
+#define OBJ_MAX_LINE (64u << 20) /* one logical line, continuations included */
 #define OBJ_MAX_PATH 4096u
 
 /* Reads logical lines: CR stripped, a trailing backslash joins the next line,
@@ -84,7 +84,7 @@ typedef struct cv__obj_loader {
   cv__obj_corner *poly;
   size_t cap_poly;
   cv__obj_names used; /* usemtl names in order of first use; "" = none */
-  int *used_line;  /* line of first use, for warnings */
+  int *used_line;     /* line of first use, for warnings */
   size_t cap_used_line;
   uint32_t cur_slot;
   int64_t max_ref[3]; /* largest positive index seen for v, vt, vn (1-based) */
@@ -125,8 +125,8 @@ int cv__obj_read_line(cv__obj_reader *r);
  * caller closes *out and frees r->buf. */
 int cv__obj_open_reader(cv__obj_reader *r, const char *path, cv_error *err, FILE **out);
 /* Parses one finite float token; 0, or an error naming `what`. */
-int cv__obj_parse_float(const char *tok, float *out, const char *path, int line,
-                        const char *what, cv_error *err);
+int cv__obj_parse_float(const char *tok, float *out, const char *path, int line, const char *what,
+                        cv_error *err);
 /* 1 when the whole of tok is a number. */
 int cv__obj_is_number(const char *tok);
 /* Index of s in t, added (copied) if new (at most max names); CV_ELIMIT or

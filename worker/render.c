@@ -25,8 +25,8 @@ void cv_render_settings_default(cv_render_settings *s) {
   s->tile_size = 16;
 }
 
-static int check_unit(const cv_scene *scene, const cv_render_settings *st, uint32_t s0,
-                      uint32_t s1, const cv_moments *out) {
+static int check_unit(const cv_scene *scene, const cv_render_settings *st, uint32_t s0, uint32_t s1,
+                      const cv_moments *out) {
   if (!scene || !st || !out || !out->pixels) return CV_EINVAL;
   if (st->width <= 0 || st->height <= 0 || st->max_depth < 1 ||
       st->max_depth > CV_MAX_DEPTH_LIMIT || s1 < s0)
@@ -52,8 +52,8 @@ static void render_rect(const cv_render_context *ctx, int x0, int y0, int w, int
   }
 }
 
-int cv_render_tile(const cv_scene *scene, const cv_render_settings *settings,
-                   uint32_t sample_begin, uint32_t sample_end, cv_moments *out) {
+int cv_render_tile(const cv_scene *scene, const cv_render_settings *settings, uint32_t sample_begin,
+                   uint32_t sample_end, cv_moments *out) {
   int rc = check_unit(scene, settings, sample_begin, sample_end, out);
   if (rc) return rc;
   cv_render_context ctx;

@@ -63,8 +63,8 @@ static void mesh_free(cv_mesh *mesh) {
 }
 
 int64_t cv__scene_add_mesh(cv_scene *s, cv_mesh *mesh) {
-  int rc = grow((void **)&s->meshes, &s->cap_meshes, s->num_meshes, sizeof *mesh,
-                CV_SCENE_MAX_MESHES);
+  int rc =
+      grow((void **)&s->meshes, &s->cap_meshes, s->num_meshes, sizeof *mesh, CV_SCENE_MAX_MESHES);
   if (rc) {
     mesh_free(mesh);
     return rc;
@@ -89,8 +89,8 @@ int64_t cv__scene_add_texture(cv_scene *s, cv_texture *tex) {
 }
 
 int64_t cv__scene_add_light(cv_scene *s, const cv_punctual_light *light) {
-  int rc = grow((void **)&s->lights, &s->cap_lights, s->num_lights, sizeof *light,
-                CV_SCENE_MAX_LIGHTS);
+  int rc =
+      grow((void **)&s->lights, &s->cap_lights, s->num_lights, sizeof *light, CV_SCENE_MAX_LIGHTS);
   if (rc) return rc;
   s->lights[s->num_lights] = *light;
   return s->num_lights++;
@@ -217,12 +217,13 @@ static int camera_valid(const cv_camera *c) {
   cv_vec3 u = v3(c->up[0], c->up[1], c->up[2]);
   cv_vec3 p = v3(c->position[0], c->position[1], c->position[2]);
   return v3_is_finite(p) && v3_is_finite(f) && v3_is_finite(u) && v3_length(f) > 0.0f &&
-         v3_length(v3_cross(v3_normalize(f), v3_normalize(u))) > 1e-4f &&
-         c->vfov_degrees > 0.0f && c->vfov_degrees < 180.0f;
+         v3_length(v3_cross(v3_normalize(f), v3_normalize(u))) > 1e-4f && c->vfov_degrees > 0.0f &&
+         c->vfov_degrees < 180.0f;
 }
 
 static int choose_camera(cv_scene *s, const cv_scene_options *opt, cv_error *err) {
-  if (opt->camera_index < 0 || (opt->camera_index > 0 && (uint32_t)opt->camera_index >= s->num_cameras))
+  if (opt->camera_index < 0 ||
+      (opt->camera_index > 0 && (uint32_t)opt->camera_index >= s->num_cameras))
     return cv_error_set(err, CV_EINVAL, s->source, 0, "camera %d requested, the scene has %u",
                         opt->camera_index, s->num_cameras);
   if (s->num_cameras > 0) {

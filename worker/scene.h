@@ -37,7 +37,7 @@
 typedef struct cv_texture {
   int width, height;
   int srgb;
-  uint8_t *rgba; /* owned, width*height*4 */
+  uint8_t *rgba;    /* owned, width*height*4 */
   float average[4]; /* mean texel after decoding, for light power estimates */
 } cv_texture;
 
@@ -59,13 +59,13 @@ typedef struct cv_material {
   cv_vec3 base_color;
   cv_texture_ref base_color_tex; /* sRGB RGB multiplies base_color */
   float metallic;
-  float roughness;               /* perceptual; GGX alpha = roughness^2 */
+  float roughness;                /* perceptual; GGX alpha = roughness^2 */
   cv_texture_ref metal_rough_tex; /* glTF: G scales roughness, B metallic */
   float specular;
   cv_texture_ref normal_tex; /* tangent-space normal map (glTF convention) */
   float normal_scale;
-  cv_vec3 emission;              /* linear radiance, strength folded in */
-  cv_texture_ref emission_tex;   /* sRGB RGB multiplies emission */
+  cv_vec3 emission;            /* linear radiance, strength folded in */
+  cv_texture_ref emission_tex; /* sRGB RGB multiplies emission */
   float transmission;
   cv_texture_ref transmission_tex; /* R scales transmission */
   float ior;
@@ -76,9 +76,9 @@ typedef struct cv_material {
 typedef struct cv_mesh {
   uint32_t num_vertices;
   uint32_t num_triangles;
-  float *positions; /* 3 per vertex, owned */
-  float *normals;   /* 3 per vertex or NULL (then the geometric normal) */
-  float *uvs;       /* 2 per vertex or NULL */
+  float *positions;  /* 3 per vertex, owned */
+  float *normals;    /* 3 per vertex or NULL (then the geometric normal) */
+  float *uvs;        /* 2 per vertex or NULL */
   uint32_t *indices; /* 3 per triangle, each < num_vertices */
   uint32_t material; /* index into cv_scene.materials */
   /* Set by cv__scene_build_lights: index of this mesh's first triangle in the
@@ -94,15 +94,15 @@ typedef enum cv_light_type {
 
 typedef struct cv_punctual_light {
   cv_light_type type;
-  cv_vec3 position;  /* point, spot */
-  cv_vec3 direction; /* unit, the way light travels (spot, directional) */
-  cv_vec3 intensity; /* radiant intensity (point, spot) or irradiance (directional) */
+  cv_vec3 position;           /* point, spot */
+  cv_vec3 direction;          /* unit, the way light travels (spot, directional) */
+  cv_vec3 intensity;          /* radiant intensity (point, spot) or irradiance (directional) */
   float cos_inner, cos_outer; /* spot cone */
 } cv_punctual_light;
 
-typedef struct cv_light_table cv_light_table;   /* lights.c */
-typedef struct cv_environment cv_environment;   /* environment.c */
-typedef struct cv_bvh cv_bvh;                   /* bvh.c */
+typedef struct cv_light_table cv_light_table; /* lights.c */
+typedef struct cv_environment cv_environment; /* environment.c */
+typedef struct cv_bvh cv_bvh;                 /* bvh.c */
 
 struct cv_scene {
   char source[256];
@@ -115,8 +115,8 @@ struct cv_scene {
   cv_punctual_light *lights;
   uint32_t num_lights, cap_lights;
   int has_camera;
-  cv_camera camera;          /* from the file (or chosen by finalize), if has_camera */
-  cv_camera *cameras;        /* every camera a file defines (glTF), owned; may be NULL */
+  cv_camera camera;   /* from the file (or chosen by finalize), if has_camera */
+  cv_camera *cameras; /* every camera a file defines (glTF), owned; may be NULL */
   uint32_t num_cameras;
   cv_environment *environment; /* NULL = black */
   int loader_has_environment;  /* set by a loader that filled environment */

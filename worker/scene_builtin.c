@@ -75,7 +75,8 @@ static int load_cornell_box(cv_scene *s, cv_error *err) {
   int rc;
   if ((rc = add_quads(s, white_quads, COUNT(white_quads), "white", v3(0.725f, 0.71f, 0.68f), none,
                       err)) ||
-      (rc = add_quads(s, red_quads, COUNT(red_quads), "red", v3(0.63f, 0.065f, 0.05f), none, err)) ||
+      (rc =
+           add_quads(s, red_quads, COUNT(red_quads), "red", v3(0.63f, 0.065f, 0.05f), none, err)) ||
       (rc = add_quads(s, green_quads, COUNT(green_quads), "green", v3(0.14f, 0.45f, 0.091f), none,
                       err)) ||
       (rc = add_quads(s, light_quads, COUNT(light_quads), "light", v3(0.78f, 0.78f, 0.78f),

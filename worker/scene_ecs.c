@@ -69,8 +69,9 @@ int cv__ecs_load(cv_scene *s, const char *obj_path, cv_error *err) {
   FILE *f = fopen(path, "rb");
   if (!f) {
     int e = errno;
-    int rc = e == ENOENT || e == ENOTDIR ? 0
-             : cv_error_set(err, CV_EIO, path, 0, "cannot open: %s", strerror(e));
+    int rc = e == ENOENT || e == ENOTDIR
+                 ? 0
+                 : cv_error_set(err, CV_EIO, path, 0, "cannot open: %s", strerror(e));
     free(path);
     return rc;
   }
@@ -79,8 +80,10 @@ int cv__ecs_load(cv_scene *s, const char *obj_path, cv_error *err) {
   int read_error = ferror(f);
   fclose(f);
   int rc = 0;
-  if (!buf) rc = cv_error_set(err, CV_ENOMEM, path, 0, "out of memory");
-  else if (read_error) rc = cv_error_set(err, CV_EIO, path, 0, "read error");
+  if (!buf)
+    rc = cv_error_set(err, CV_ENOMEM, path, 0, "out of memory");
+  else if (read_error)
+    rc = cv_error_set(err, CV_EIO, path, 0, "read error");
   else if (got > ECS_MAX_BYTES)
     rc = cv_error_set(err, CV_ELIMIT, path, 0, "larger than %u bytes", ECS_MAX_BYTES);
   else if (memchr(buf, 0, got))
@@ -142,8 +145,8 @@ int cv__ecs_load(cv_scene *s, const char *obj_path, cv_error *err) {
   if (!rc && has_camera) {
     cv_vec3 fwd = v3_sub(v3(vi[0], vi[1], vi[2]), v3(vp[0], vp[1], vp[2]));
     if (v3_is_zero(fwd) || v3_is_zero(v3(vu[0], vu[1], vu[2])))
-      rc = cv_error_set(err, CV_EPARSE, path, camera_line,
-                        "camera: -vp equals -vi, or -vu is zero");
+      rc =
+          cv_error_set(err, CV_EPARSE, path, camera_line, "camera: -vp equals -vi, or -vu is zero");
     else {
       memcpy(s->camera.position, vp, sizeof vp);
       s->camera.forward[0] = fwd.x;

@@ -64,8 +64,7 @@ static int parse_glb(cv__gltf *g, const uint8_t **json, size_t *json_size) {
       *json = f + offset;
       *json_size = clen;
     } else if (ctype == GLB_CHUNK_BIN) {
-      if (chunk != 1)
-        return cv__gltf_fail(g, CV_EPARSE, "GLB BIN chunk must be the second chunk");
+      if (chunk != 1) return cv__gltf_fail(g, CV_EPARSE, "GLB BIN chunk must be the second chunk");
       g->bin = f + offset;
       g->bin_size = clen;
     } else if (ctype == GLB_CHUNK_JSON) {
@@ -107,10 +106,14 @@ static int get_array(cv__gltf *g, json_t *obj, const char *key, json_t **arr, si
   return CV_OK;
 }
 
-static const char *const supported_extensions[] = {
-    "KHR_materials_emissive_strength", "KHR_materials_transmission", "KHR_materials_ior",
-    "KHR_materials_volume", "KHR_materials_specular", "KHR_texture_transform",
-    "KHR_lights_punctual", "KHR_mesh_quantization"};
+static const char *const supported_extensions[] = {"KHR_materials_emissive_strength",
+                                                   "KHR_materials_transmission",
+                                                   "KHR_materials_ior",
+                                                   "KHR_materials_volume",
+                                                   "KHR_materials_specular",
+                                                   "KHR_texture_transform",
+                                                   "KHR_lights_punctual",
+                                                   "KHR_mesh_quantization"};
 
 static int check_document(cv__gltf *g) {
   json_t *asset = json_object_get(g->root, "asset");
@@ -130,8 +133,10 @@ static int check_document(cv__gltf *g) {
     for (size_t k = 0; k < sizeof supported_extensions / sizeof *supported_extensions; k++)
       ok |= strcmp(name, supported_extensions[k]) == 0;
     if (!ok)
-      return cv__gltf_fail(g, CV_EUNSUPPORTED, "the file requires extension %.64s, which is not "
-                           "supported", name);
+      return cv__gltf_fail(g, CV_EUNSUPPORTED,
+                           "the file requires extension %.64s, which is not "
+                           "supported",
+                           name);
   }
   int rc;
   if ((rc = get_array(g, g->root, "buffers", &g->buffers, &g->n_buffers)) ||
@@ -147,8 +152,7 @@ static int check_document(cv__gltf *g) {
     return rc;
   json_t *ext = json_object_get(g->root, "extensions");
   json_t *lp = json_is_object(ext) ? json_object_get(ext, "KHR_lights_punctual") : NULL;
-  if (lp && (!json_is_object(lp) ||
-             (rc = get_array(g, lp, "lights", &g->lights, &g->n_lights))))
+  if (lp && (!json_is_object(lp) || (rc = get_array(g, lp, "lights", &g->lights, &g->n_lights))))
     return rc ? rc : cv__gltf_fail(g, CV_EPARSE, "extensions.KHR_lights_punctual is not an object");
   if (g->n_lights > CV_SCENE_MAX_LIGHTS)
     return cv__gltf_fail(g, CV_ELIMIT, "%zu lights exceed the limit of %u", g->n_lights,
@@ -377,8 +381,8 @@ static int add_primitive(cv__gltf *g, json_t *prim, const char *what, const mat4
   for (uint32_t v = 0; v < n; v++) {
     float *q = &p.pos[3 * (size_t)v];
     if (!isfinite(q[0]) || !isfinite(q[1]) || !isfinite(q[2])) {
-      rc = cv__gltf_fail(g, CV_EPARSE, "%s: POSITION %u is not finite (%g, %g, %g)", what, v,
-                         q[0], q[1], q[2]);
+      rc = cv__gltf_fail(g, CV_EPARSE, "%s: POSITION %u is not finite (%g, %g, %g)", what, v, q[0],
+                         q[1], q[2]);
       goto fail;
     }
     cv_vec3 w = xform_point(world, q[0], q[1], q[2]);
@@ -406,8 +410,10 @@ static int add_primitive(cv__gltf *g, json_t *prim, const char *what, const mat4
       }
       len = sqrt(len);
       if (!(len > 0.0) || !isfinite(len)) {
-        cv__gltf_warn(g, CV_GLTF_WARN_NORMALS, "%s: zero or non-finite normal %u: the mesh's "
-                      "normals are dropped (geometric normals used)", what, v);
+        cv__gltf_warn(g, CV_GLTF_WARN_NORMALS,
+                      "%s: zero or non-finite normal %u: the mesh's "
+                      "normals are dropped (geometric normals used)",
+                      what, v);
         free(p.nrm);
         p.nrm = NULL;
         break;
@@ -430,8 +436,13 @@ static int add_primitive(cv__gltf *g, json_t *prim, const char *what, const mat4
     }
   uint32_t mat;
   if ((rc = cv__gltf_material(g, material, &mat))) goto fail;
-  cv_mesh mesh = {.num_vertices = n, .num_triangles = n_tri, .positions = p.pos,
-                  .normals = p.nrm, .uvs = p.uv, .indices = p.idx, .material = mat};
+  cv_mesh mesh = {.num_vertices = n,
+                  .num_triangles = n_tri,
+                  .positions = p.pos,
+                  .normals = p.nrm,
+                  .uvs = p.uv,
+                  .indices = p.idx,
+                  .material = mat};
   memset(&p, 0, sizeof p);
   int64_t added = cv__scene_add_mesh(g->s, &mesh);
   if (added < 0) return cv__gltf_fail(g, (int)added, "%s: cannot add mesh", what);
@@ -500,8 +511,10 @@ static int add_light(cv__gltf *g, int64_t index, const mat4 *world) {
                  (rc = cv__gltf_get_number(g, spot, "outerConeAngle", CV_PI / 4.0, what, &outer))))
       return rc;
     if (inner < 0 || outer > CV_PI / 2.0 + 1e-6 || inner >= outer)
-      return cv__gltf_fail(g, CV_EPARSE, "%s: cone angles must satisfy 0 <= inner (%g) < outer "
-                           "(%g) <= pi/2", what, inner, outer);
+      return cv__gltf_fail(g, CV_EPARSE,
+                           "%s: cone angles must satisfy 0 <= inner (%g) < outer "
+                           "(%g) <= pi/2",
+                           what, inner, outer);
     l.cos_inner = (float)cos(inner);
     l.cos_outer = (float)cos(outer);
   } else {
@@ -552,8 +565,10 @@ static int add_camera(cv__gltf *g, int64_t index, const mat4 *world) {
     s->cameras = p;
     g->camera_cap = cap;
   }
-  cv_camera c = {.position = {pos.x, pos.y, pos.z}, .forward = {fwd.x, fwd.y, fwd.z},
-                 .up = {up.x, up.y, up.z}, .vfov_degrees = (float)(yfov * 180.0 / CV_PI)};
+  cv_camera c = {.position = {pos.x, pos.y, pos.z},
+                 .forward = {fwd.x, fwd.y, fwd.z},
+                 .up = {up.x, up.y, up.z},
+                 .vfov_degrees = (float)(yfov * 180.0 / CV_PI)};
   s->cameras[s->num_cameras++] = c;
   if (!s->has_camera) {
     s->camera = c;
@@ -577,8 +592,10 @@ static int visit_node(cv__gltf *g, walk *w, int64_t index, const mat4 *parent, i
   if (depth >= GLTF_MAX_DEPTH)
     return cv__gltf_fail(g, CV_ELIMIT, "%s: node hierarchy deeper than %d", what, GLTF_MAX_DEPTH);
   if (++w->visits > GLTF_MAX_NODE_VISITS)
-    return cv__gltf_fail(g, CV_ELIMIT, "more than %u node instances (nodes shared by many "
-                         "parents?)", GLTF_MAX_NODE_VISITS);
+    return cv__gltf_fail(g, CV_ELIMIT,
+                         "more than %u node instances (nodes shared by many "
+                         "parents?)",
+                         GLTF_MAX_NODE_VISITS);
   json_t *node;
   int rc = cv__gltf_item(g, g->nodes, (size_t)index, what, &node);
   if (rc) return rc;

@@ -57,8 +57,8 @@ static int parse_color(char *p, cv_vec3 *out, const char *path, int line, const 
                        cv_error *err) {
   char *tok = cv__obj_next_token(&p);
   if (tok && (!strcasecmp(tok, "spectral") || !strcasecmp(tok, "xyz")))
-    return cv_error_set(err, CV_EUNSUPPORTED, path, line, "%s %s colours are not supported",
-                        kw, tok);
+    return cv_error_set(err, CV_EUNSUPPORTED, path, line, "%s %s colours are not supported", kw,
+                        tok);
   float c[3];
   int rc = cv__obj_parse_float(tok, &c[0], path, line, kw, err);
   if (rc) return rc;
@@ -70,8 +70,8 @@ static int parse_color(char *p, cv_vec3 *out, const char *path, int line, const 
     c[1] = c[2] = c[0];
   }
   if (c[0] < 0 || c[1] < 0 || c[2] < 0)
-    return cv_error_set(err, CV_EPARSE, path, line, "%s: negative colour %g %g %g", kw, c[0],
-                        c[1], c[2]);
+    return cv_error_set(err, CV_EPARSE, path, line, "%s: negative colour %g %g %g", kw, c[0], c[1],
+                        c[2]);
   *out = v3(c[0], c[1], c[2]);
   return 0;
 }
@@ -114,8 +114,8 @@ static int parse_texture(cv__obj_loader *L, char *p, cv__mtl_tex *t, const char 
       char *next = p;
       if (!peek_token(&next, arg, sizeof arg)) {
         if (fixed < 0 && k > 0) break; /* the file name is checked below */
-        return cv_error_set(L->err, CV_EPARSE, mtl_path, line, "%s: option %s needs a value",
-                            kw, opt);
+        return cv_error_set(L->err, CV_EPARSE, mtl_path, line, "%s: option %s needs a value", kw,
+                            opt);
       }
       int num = cv__obj_is_number(arg);
       if (fixed < 0 && !num) break;
@@ -137,8 +137,7 @@ static int parse_texture(cv__obj_loader *L, char *p, cv__mtl_tex *t, const char 
     return cv_error_set(L->err, CV_EPARSE, mtl_path, line, "%s: missing texture file name", kw);
   for (char *q = name; *q; q++)
     if (*q == '\\') *q = '/'; /* files exported on Windows */
-  if (!isfinite(o[0]) || !isfinite(o[1]) || !isfinite(sc[0]) || !isfinite(sc[1]) ||
-      !isfinite(bm))
+  if (!isfinite(o[0]) || !isfinite(o[1]) || !isfinite(sc[0]) || !isfinite(sc[1]) || !isfinite(bm))
     return cv_error_set(L->err, CV_EPARSE, mtl_path, line, "%s: non-finite option value", kw);
   mtl_tex_reset(t);
   t->path = cv__obj_join_path(mtl_dir, name);
@@ -162,8 +161,8 @@ static int parse_mtl(cv__obj_loader *L, const char *mtl_path, int obj_line) {
   FILE *f = NULL;
   int orc = cv__obj_open_reader(&r, mtl_path, L->err, &f);
   if (orc)
-    return cv_error_set(L->err, CV_EIO, L->path, obj_line,
-                        "cannot open material library %s: %s", mtl_path, strerror(-orc));
+    return cv_error_set(L->err, CV_EIO, L->path, obj_line, "cannot open material library %s: %s",
+                        mtl_path, strerror(-orc));
   char *mtl_dir = cv__obj_dir_of(mtl_path);
   int rc = mtl_dir ? 0 : cv_error_set(L->err, CV_ENOMEM, mtl_path, 0, "out of memory");
   cv__mtl_entry *cur = NULL;
@@ -294,8 +293,7 @@ static int load_texture(cv__obj_loader *L, const cv__mtl_entry *e, const cv__mtl
                           inner.message);
     int64_t idx = cv__scene_add_texture(L->s, &tex);
     if (idx < 0)
-      return cv_error_set(L->err, (int)idx, e->file, t->line, "cannot add texture %s",
-                          t->path);
+      return cv_error_set(L->err, (int)idx, e->file, t->line, "cannot add texture %s", t->path);
     if (cv__obj_grow((void **)&L->texs, &L->cap_tex, L->ntex + 1, sizeof *L->texs,
                      CV_SCENE_MAX_TEXTURES))
       return cv_error_set(L->err, CV_ENOMEM, e->file, t->line, "out of memory");
@@ -345,7 +343,8 @@ int cv__mtl_make_material(cv__obj_loader *L, const char *name, const cv__mtl_ent
   }
   m->emission = e->has_ke ? e->ke : e->map_ke.path ? v3s(1) : v3s(0);
   int rc = 0;
-  if (e->map_kd.path && !mirror) rc = load_texture(L, e, &e->map_kd, 1, "map_Kd", &m->base_color_tex);
+  if (e->map_kd.path && !mirror)
+    rc = load_texture(L, e, &e->map_kd, 1, "map_Kd", &m->base_color_tex);
   if (!rc && e->map_ke.path) rc = load_texture(L, e, &e->map_ke, 1, "map_Ke", &m->emission_tex);
   if (!rc && e->norm.path) {
     rc = load_texture(L, e, &e->norm, 0, "norm", &m->normal_tex);

@@ -25,7 +25,7 @@
 #include <string.h>
 #include <sys/stat.h>
 
-#define CREASE_COS 0.5f            /* cos 60 degrees */
+#define CREASE_COS 0.5f /* cos 60 degrees */
 
 /* --- small utilities ----------------------------------------------------- */
 
@@ -194,8 +194,8 @@ int cv__obj_open_reader(cv__obj_reader *r, const char *path, cv_error *err, FILE
 /* --- numbers ------------------------------------------------------------- */
 
 /* Parses one finite float token; 0, or an error naming `what`. */
-int cv__obj_parse_float(const char *tok, float *out, const char *path, int line,
-                        const char *what, cv_error *err) {
+int cv__obj_parse_float(const char *tok, float *out, const char *path, int line, const char *what,
+                        cv_error *err) {
   if (!tok) return cv_error_set(err, CV_EPARSE, path, line, "%s: missing number", what);
   char *end;
   errno = 0;
@@ -204,8 +204,7 @@ int cv__obj_parse_float(const char *tok, float *out, const char *path, int line,
     return cv_error_set(err, CV_EPARSE, path, line, "%s: '%s' is not a number", what, tok);
   float f = (float)d;
   if (!isfinite(f))
-    return cv_error_set(err, CV_EPARSE, path, line, "%s: %s is not a finite number", what,
-                        tok);
+    return cv_error_set(err, CV_EPARSE, path, line, "%s: %s is not a finite number", what, tok);
   *out = f;
   return 0;
 }
@@ -218,7 +217,6 @@ int cv__obj_is_number(const char *tok) {
 }
 
 /* --- string -> index table ----------------------------------------------- */
-
 
 static int64_t names_find(const cv__obj_names *t, const char *s) {
   if (!t->nslots) return -1;
@@ -321,15 +319,15 @@ static int parse_index(cv__obj_loader *L, char **q, int kind, int line, int32_t 
   size_t count = kind == 0 ? L->nv : kind == 1 ? L->nvt : L->nvn;
   char *s = *q, *end;
   if (!((*s >= '0' && *s <= '9') || ((*s == '-' || *s == '+') && s[1] >= '0' && s[1] <= '9')))
-    return cv_error_set(L->err, CV_EPARSE, L->path, line,
-                        "face: expected a %s index, found '%s'", what[kind], s);
+    return cv_error_set(L->err, CV_EPARSE, L->path, line, "face: expected a %s index, found '%s'",
+                        what[kind], s);
   errno = 0;
   long long idx = strtoll(s, &end, 10);
   *q = end;
   if (errno == ERANGE || idx > (long long)CV_SCENE_MAX_VERTICES ||
       idx < -(long long)CV_SCENE_MAX_VERTICES)
-    return cv_error_set(L->err, CV_EPARSE, L->path, line,
-                        "face: %s index %.*s is out of range", what[kind], (int)(end - s), s);
+    return cv_error_set(L->err, CV_EPARSE, L->path, line, "face: %s index %.*s is out of range",
+                        what[kind], (int)(end - s), s);
   if (idx == 0)
     return cv_error_set(L->err, CV_EPARSE, L->path, line,
                         "face: %s index 0 is invalid (OBJ indices start at 1)", what[kind]);
@@ -421,12 +419,18 @@ static int parse_obj(cv__obj_loader *L) {
     char *p = r.buf;
     char *kw = cv__obj_next_token(&p);
     if (!kw) continue;
-    if (!strcmp(kw, "v")) rc = parse_vertex_line(L, p, r.line, 0);
-    else if (!strcmp(kw, "vt")) rc = parse_vertex_line(L, p, r.line, 1);
-    else if (!strcmp(kw, "vn")) rc = parse_vertex_line(L, p, r.line, 2);
-    else if (!strcmp(kw, "f")) rc = parse_face(L, p, r.line);
-    else if (!strcmp(kw, "usemtl")) rc = use_material(L, cv__obj_rest_of_line(p), r.line);
-    else if (!strcmp(kw, "mtllib")) rc = cv__mtl_parse_mtllib(L, p, r.line);
+    if (!strcmp(kw, "v"))
+      rc = parse_vertex_line(L, p, r.line, 0);
+    else if (!strcmp(kw, "vt"))
+      rc = parse_vertex_line(L, p, r.line, 1);
+    else if (!strcmp(kw, "vn"))
+      rc = parse_vertex_line(L, p, r.line, 2);
+    else if (!strcmp(kw, "f"))
+      rc = parse_face(L, p, r.line);
+    else if (!strcmp(kw, "usemtl"))
+      rc = use_material(L, cv__obj_rest_of_line(p), r.line);
+    else if (!strcmp(kw, "mtllib"))
+      rc = cv__mtl_parse_mtllib(L, p, r.line);
     /* o, g, s, l, p, vp, curves and unknown statements: ignored. */
   }
   fclose(f);
@@ -582,8 +586,10 @@ static int build_mesh(cv__obj_loader *L, const uint32_t *tri, size_t nt, uint32_
   for (size_t c = 0; c < nc; c++) {
     const cv__obj_corner *oc = &L->tris[tri[c / 3]].c[c % 3];
     uint32_t key[5] = {(uint32_t)oc->v, (uint32_t)oc->vt, 0, 0, 0};
-    if (gen) memcpy(&key[2], gen + c * 3, 3 * sizeof(float));
-    else if (all_vn) key[2] = (uint32_t)oc->vn;
+    if (gen)
+      memcpy(&key[2], gen + c * 3, 3 * sizeof(float));
+    else if (all_vn)
+      key[2] = (uint32_t)oc->vn;
     m.indices[c] = key_map_get(&map, key);
   }
   if (map.count > CV_SCENE_MAX_VERTICES) {
@@ -672,8 +678,10 @@ static int build_scene(cv__obj_loader *L) {
     const char *name = L->used.names[slot];
     int64_t mi = name[0] ? names_find(&L->mtl_names, name) : -1;
     if (name[0] && mi < 0)
-      fprintf(stderr, "converge: %s:%d: warning: material '%s' is not defined in any mtllib; "
-              "using the default material\n", L->path, L->used_line[slot], name);
+      fprintf(stderr,
+              "converge: %s:%d: warning: material '%s' is not defined in any mtllib; "
+              "using the default material\n",
+              L->path, L->used_line[slot], name);
     cv_material m;
     rc = cv__mtl_make_material(L, name, mi >= 0 ? &L->mtls[mi] : NULL, &m);
     if (rc) break;

@@ -51,8 +51,7 @@ cv_vec3 cv__surface_emission(const cv_scene *s, uint32_t mesh_index, uint32_t pr
 }
 
 /* Tangent frame from the triangle's uv parametrisation, for normal maps. */
-static int triangle_tangent(const cv_mesh *mesh, uint32_t prim, cv_vec3 n, cv_vec3 *t,
-                            cv_vec3 *b) {
+static int triangle_tangent(const cv_mesh *mesh, uint32_t prim, cv_vec3 n, cv_vec3 *t, cv_vec3 *b) {
   const uint32_t *idx = &mesh->indices[3 * (size_t)prim];
   cv_vec3 p0 = vertex3(mesh->positions, idx[0]), p1 = vertex3(mesh->positions, idx[1]),
           p2 = vertex3(mesh->positions, idx[2]);
@@ -113,7 +112,8 @@ void cv__surface_from_hit(const cv_scene *s, const cv_hit *hit, cv_surface *surf
   if (textured && mesh->uvs) {
     interpolate_uv(mesh, hit->prim, hit->u, hit->v, surf->uv);
     if (m->base_color_tex.texture >= 0)
-      surf->base_color = v3_mul(surf->base_color, sample_rgb(s, &m->base_color_tex, surf->uv, NULL));
+      surf->base_color =
+          v3_mul(surf->base_color, sample_rgb(s, &m->base_color_tex, surf->uv, NULL));
     if (m->metal_rough_tex.texture >= 0) {
       cv_vec3 mr = sample_rgb(s, &m->metal_rough_tex, surf->uv, NULL);
       surf->roughness *= mr.y;

@@ -8,8 +8,8 @@
 
 typedef struct cv_surface {
   cv_vec3 p;
-  cv_vec3 ng;   /* unit geometric normal; outward by the mesh's normals or winding */
-  cv_vec3 ns;   /* unit shading normal (interpolated, normal-mapped), same side as ng */
+  cv_vec3 ng; /* unit geometric normal; outward by the mesh's normals or winding */
+  cv_vec3 ns; /* unit shading normal (interpolated, normal-mapped), same side as ng */
   float uv[2];
   const cv_material *material;
   /* Material parameters after texture lookup. */

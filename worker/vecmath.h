@@ -44,9 +44,13 @@ static inline cv_vec3 v3_max(cv_vec3 a, cv_vec3 b) {
   return v3(cv_maxf(a.x, b.x), cv_maxf(a.y, b.y), cv_maxf(a.z, b.z));
 }
 static inline float v3_max_component(cv_vec3 a) { return cv_maxf(a.x, cv_maxf(a.y, a.z)); }
-static inline float v3_luminance(cv_vec3 a) { return 0.2126f * a.x + 0.7152f * a.y + 0.0722f * a.z; }
+static inline float v3_luminance(cv_vec3 a) {
+  return 0.2126f * a.x + 0.7152f * a.y + 0.0722f * a.z;
+}
 static inline int v3_is_zero(cv_vec3 a) { return a.x == 0.0f && a.y == 0.0f && a.z == 0.0f; }
-static inline int v3_is_finite(cv_vec3 a) { return isfinite(a.x) && isfinite(a.y) && isfinite(a.z); }
+static inline int v3_is_finite(cv_vec3 a) {
+  return isfinite(a.x) && isfinite(a.y) && isfinite(a.z);
+}
 
 /* An orthonormal frame around n (Duff et al. 2017, branchless). */
 typedef struct cv_frame {
