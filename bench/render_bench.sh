@@ -98,8 +98,6 @@ run_ours() { # round
   local log=$out/ours.log t0 t1 secs
   rm -f "$out/ours.exr"
   t0=$(now)
-  # Options before the scene: `converge render` stops reading options at the
-  # first operand.
   "$converge" render --spp $SPP --width $W --height $H --max-depth $DEPTH --threads $THREADS \
     --camera-pos "$(IFS=,; echo "${cam_pos[*]}")" --camera-target "$(IFS=,; echo "${cam_target[*]}")" \
     --camera-up "$(IFS=,; echo "${cam_up[*]}")" --fov $fov -o "$out/ours.exr" "$obj" >"$log" 2>&1 ||
