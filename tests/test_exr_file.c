@@ -4,6 +4,7 @@
  * OpenEXRCore), limits, and truncated or corrupted files. */
 #include "cv_image.h"
 #include "cv_test.h"
+#include "test_util.h"
 
 #include <OpenEXR/openexr.h>
 
@@ -19,35 +20,10 @@ static void path_in_tmp(char *out, size_t size, const char *name) {
   snprintf(out, size, "%s/%s", tmpdir, name);
 }
 
-static unsigned char *read_bytes(const char *path, size_t *n) {
-  FILE *f = fopen(path, "rb");
-  ASSERT_TRUE(f != NULL);
-  fseek(f, 0, SEEK_END);
-  long size = ftell(f);
-  fseek(f, 0, SEEK_SET);
-  unsigned char *buf = malloc((size_t)size + 1);
-  ASSERT_TRUE(buf != NULL);
-  ASSERT_EQ(fread(buf, 1, (size_t)size, f), size);
-  fclose(f);
-  *n = (size_t)size;
-  return buf;
-}
-
-static void write_bytes(const char *path, const unsigned char *buf, size_t n) {
-  FILE *f = fopen(path, "wb");
-  ASSERT_TRUE(f != NULL);
-  ASSERT_EQ(fwrite(buf, 1, n, f), n);
-  ASSERT_EQ(fclose(f), 0);
-}
-
 /* The read failed cleanly: negative code, empty image, message names the file. */
 static void assert_failed_read(int rc, const cv_image *img, const cv_error *err, const char *path) {
-  char msg[1024];
-  if (rc >= 0) CV_FAIL("reading %s should have failed", path);
-  ASSERT_EQ(err->code, rc);
+  cv_test_expect_error(path, rc, err, 0, path, NULL, NULL, 0);
   ASSERT_EQ(img->num_channels, 0);
-  cv_error_format(err, msg, sizeof msg);
-  if (!strstr(msg, path)) CV_FAIL("error \"%s\" does not name %s", msg, path);
 }
 
 static int no_temp_files_left(void) {
@@ -286,18 +262,17 @@ static void check_ramp(const cv_image *img, const char *what) {
 /* HALF files written by oiiotool (commands in tests/data/image/README.md):
  * scanline ZIP with a data window at (3,2), and tiled 4x4 PIZ. */
 static void test_external_half(void) {
-  const char *data = getenv("CV_TEST_DATA");
-  if (!data) CV_FAIL("CV_TEST_DATA is not set");
+  if (!getenv("CV_TEST_DATA")) CV_FAIL("CV_TEST_DATA is not set");
   char path[512];
   cv_image img;
   cv_error err = {0};
-  snprintf(path, sizeof path, "%s/image/half_offset.exr", data);
+  cv_test_data_path(path, sizeof path, "image/half_offset.exr");
   ASSERT_OK(cv_exr_read(path, &img, &err));
   check_ramp(&img, path);
   ASSERT_TRUE(strcmp(cv_image_attribute_value(&img, "comment"), "half ramp from oiiotool") == 0);
   cv_image_free(&img);
 
-  snprintf(path, sizeof path, "%s/image/half_tiled_piz.exr", data);
+  cv_test_data_path(path, sizeof path, "image/half_tiled_piz.exr");
   ASSERT_OK(cv_exr_read(path, &img, &err));
   check_ramp(&img, path);
   cv_image_free(&img);
@@ -471,7 +446,7 @@ static void test_corrupt_files(void) {
   path_in_tmp(good, sizeof good, "moments.exr"); /* from test_from_moments */
   path_in_tmp(bad, sizeof bad, "bad.exr");
   size_t n = 0;
-  unsigned char *buf = read_bytes(good, &n);
+  unsigned char *buf = cv_test_read_file(good, &n);
   ASSERT_TRUE(n > 400);
   cv_image img;
   cv_error err;
@@ -479,7 +454,7 @@ static void test_corrupt_files(void) {
   /* Truncated anywhere: magic, header, offset table, pixel data. */
   size_t cuts[] = {0, 1, 3, 4, 7, 8, 12, 40, 100, n / 4, n / 3, n / 2, n - 100, n - 17, n - 1};
   for (size_t i = 0; i < sizeof cuts / sizeof cuts[0]; i++) {
-    write_bytes(bad, buf, cuts[i]);
+    cv_test_write_file(bad, buf, cuts[i]);
     cv_error_clear(&err);
     int rc = cv_exr_read(bad, &img, &err);
     assert_failed_read(rc, &img, &err, bad);
@@ -496,7 +471,7 @@ static void test_corrupt_files(void) {
     ASSERT_TRUE(dw != NULL);
     put_le32(dw + 8, sizes[s][0]);
     put_le32(dw + 12, sizes[s][1]);
-    write_bytes(bad, copy, n);
+    cv_test_write_file(bad, copy, n);
     cv_error_clear(&err);
     int rc = cv_exr_read(bad, &img, &err);
     assert_failed_read(rc, &img, &err, bad);
@@ -508,7 +483,7 @@ static void test_corrupt_files(void) {
   for (size_t pos = 0; pos < n; pos += 3) {
     memcpy(copy, buf, n);
     copy[pos] ^= (unsigned char)(0x5a + pos);
-    write_bytes(bad, copy, n);
+    cv_test_write_file(bad, copy, n);
     cv_error_clear(&err);
     int rc = cv_exr_read(bad, &img, &err);
     if (rc < 0) {
@@ -526,18 +501,14 @@ static void test_corrupt_files(void) {
 }
 
 int main(void) {
-  const char *base = getenv("TMPDIR");
-  snprintf(tmpdir, sizeof tmpdir, "%s/cv_test_exr_XXXXXX", base && base[0] ? base : "/tmp");
-  ASSERT_TRUE(mkdtemp(tmpdir) != NULL);
+  cv_test_make_tmpdir(tmpdir, sizeof tmpdir, "cv_test_exr");
   test_image_container();
   test_roundtrip();
   test_from_moments();
   test_external_half();
   test_uint_tiled_and_offsets();
   test_corrupt_files();
-  char cmd[400];
-  snprintf(cmd, sizeof cmd, "rm -rf '%s'", tmpdir);
-  ASSERT_EQ(system(cmd), 0);
+  cv_test_remove_tree(tmpdir);
   printf("test_exr_file: all passed\n");
   return 0;
 }

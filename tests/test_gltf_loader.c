@@ -11,6 +11,7 @@
 #include "cv_render.h"
 #include "cv_test.h"
 #include "scene.h"
+#include "test_util.h"
 
 #include <dirent.h>
 #include <math.h>
@@ -20,27 +21,14 @@
 #include <string.h>
 #include <unistd.h>
 
-static char data_dir[1024];
-
+/* tests/data/gltf/<rel>, in a buffer the next call reuses. */
 static const char *data_path(const char *rel) {
   static char buf[2048];
-  snprintf(buf, sizeof buf, "%s/gltf/%s", data_dir, rel);
-  return buf;
+  return cv_test_data_path(buf, sizeof buf, "gltf/%s", rel);
 }
 
 /* Loads a glTF file into a bare scene (no finalisation); fails the test on error. */
-static cv_scene *load_raw(const char *path) {
-  cv_scene *s = cv__scene_new(path);
-  ASSERT_TRUE(s != NULL);
-  cv_error err;
-  cv_error_clear(&err);
-  int rc = cv__load_gltf(s, path, &err);
-  if (rc) {
-    char msg[1024];
-    CV_FAIL("loading %s failed (%d): %s", path, rc, cv_error_format(&err, msg, sizeof msg));
-  }
-  return s;
-}
+static cv_scene *load_raw(const char *path) { return cv_test_load_raw(cv__load_gltf, path); }
 
 static void assert_vec3(cv_vec3 v, double x, double y, double z, double tol) {
   ASSERT_NEAR(v.x, x, tol);
@@ -331,20 +319,13 @@ static int has_ext(const char *name, const char *ext) {
 
 static void check_bad(const bad_case *c) {
   char path[2048];
-  snprintf(path, sizeof path, "%s/gltf/invalid/%s", data_dir, c->file);
+  cv_test_data_path(path, sizeof path, "gltf/invalid/%s", c->file);
   cv_scene *s = (cv_scene *)1;
   cv_error err;
   cv_error_clear(&err);
   int rc = cv_scene_load(path, NULL, &s, &err);
-  char msg[1024];
-  cv_error_format(&err, msg, sizeof msg);
-  if (rc >= 0) CV_FAIL("%s loaded but should fail", c->file);
+  cv_test_expect_error(c->file, rc, &err, c->code, c->file, c->fragment, NULL, 0);
   ASSERT_TRUE(s == NULL);
-  ASSERT_EQ(err.code, rc);
-  if (c->code && rc != c->code) CV_FAIL("%s: code %d, expected %d (%s)", c->file, rc, c->code, msg);
-  if (!err.message[0]) CV_FAIL("%s: empty message", c->file);
-  if (!strstr(msg, c->file)) CV_FAIL("%s: message does not name the file: %s", c->file, msg);
-  if (!strstr(msg, c->fragment)) CV_FAIL("%s: message lacks '%s': %s", c->file, c->fragment, msg);
 }
 
 static void test_invalid(void) {
@@ -352,7 +333,7 @@ static void test_invalid(void) {
   for (size_t i = 0; i < n; i++) check_bad(&bad_cases[i]);
   /* Every .gltf/.glb in invalid/ has an entry, so none goes unchecked. */
   char dir[2048];
-  snprintf(dir, sizeof dir, "%s/gltf/invalid", data_dir);
+  cv_test_data_path(dir, sizeof dir, "gltf/invalid");
   DIR *d = opendir(dir);
   ASSERT_TRUE(d != NULL);
   struct dirent *e;
@@ -368,7 +349,7 @@ static void test_invalid(void) {
   ASSERT_EQ(seen, n);
 
   /* JSON errors carry jansson's line and column. */
-  snprintf(dir, sizeof dir, "%s/gltf/invalid/json_syntax.gltf", data_dir);
+  cv_test_data_path(dir, sizeof dir, "gltf/invalid/json_syntax.gltf");
   cv_scene *s;
   cv_error err;
   cv_error_clear(&err);
@@ -377,7 +358,7 @@ static void test_invalid(void) {
   ASSERT_EQ(err.column, 10);
 
   /* A missing scene file is named. */
-  snprintf(dir, sizeof dir, "%s/gltf/invalid/does_not_exist.glb", data_dir);
+  cv_test_data_path(dir, sizeof dir, "gltf/invalid/does_not_exist.glb");
   cv_error_clear(&err);
   ASSERT_EQ(cv_scene_load(dir, NULL, &s, &err), CV_EIO);
   ASSERT_TRUE(strstr(err.source, "does_not_exist.glb") != NULL);
@@ -386,12 +367,10 @@ static void test_invalid(void) {
 /* Every truncation and every single-byte corruption of binary.glb must load
  * or fail cleanly (the sanitizer build turns any bad read into a failure). */
 static void test_mutations(void) {
-  FILE *f = fopen(data_path("valid/binary.glb"), "rb");
-  ASSERT_TRUE(f != NULL);
-  static uint8_t orig[1 << 16], work[1 << 16];
-  size_t n = fread(orig, 1, sizeof orig, f);
-  fclose(f);
-  ASSERT_TRUE(n > 100 && n < sizeof orig);
+  size_t n = 0;
+  unsigned char *orig = cv_test_read_file(data_path("valid/binary.glb"), &n);
+  static uint8_t work[1 << 16];
+  ASSERT_TRUE(n > 100 && n < sizeof work);
   char tmp[] = "/tmp/cv_gltf_mutant_XXXXXX";
   int fd = mkstemp(tmp);
   ASSERT_TRUE(fd >= 0);
@@ -406,10 +385,7 @@ static void test_mutations(void) {
       len = k; /* truncated */
     else
       work[k - n] ^= (uint8_t)(0x5a + k); /* one byte changed */
-    FILE *w = fopen(path, "wb");
-    ASSERT_TRUE(w != NULL);
-    ASSERT_EQ(fwrite(work, 1, len, w), len);
-    fclose(w);
+    cv_test_write_file(path, work, len);
     cv_scene *s = cv__scene_new(path);
     ASSERT_TRUE(s != NULL);
     cv_error err;
@@ -425,6 +401,7 @@ static void test_mutations(void) {
   }
   remove(path);
   remove(tmp);
+  free(orig);
   ASSERT_EQ(failures + loads, (int)(2 * n));
   ASSERT_TRUE(failures >= (int)n); /* every truncation fails: the header holds the length */
 }
@@ -435,13 +412,10 @@ static void test_mutations(void) {
 static void source_states(const char *scenes, const char *scene, const char *text) {
   char path[2048];
   snprintf(path, sizeof path, "%s/%s/SOURCE.md", scenes, scene);
-  FILE *f = fopen(path, "rb");
-  if (!f) CV_FAIL("cannot open %s", path);
-  static char buf[1 << 16];
-  size_t n = fread(buf, 1, sizeof buf - 1, f);
-  fclose(f);
-  buf[n] = '\0';
+  size_t n = 0;
+  char *buf = (char *)cv_test_read_file(path, &n); /* NUL-terminated */
   if (!strstr(buf, text)) CV_FAIL("%s does not state '%s'", path, text);
+  free(buf);
 }
 
 static int test_shared_scenes(void) {
@@ -449,9 +423,7 @@ static int test_shared_scenes(void) {
   char path[2048];
   if (!scenes) return 0;
   snprintf(path, sizeof path, "%s/cornell-box-emissive-gltf/CornellBox.glb", scenes);
-  FILE *probe = fopen(path, "rb");
-  if (!probe) return 0;
-  fclose(probe);
+  if (!cv_test_file_exists(path)) return 0;
 
   /* Bevy's Cornell box: emitter radiance = emissiveFactor 1 x strength 100. */
   source_states(scenes, "cornell-box-emissive-gltf", "36 triangles");
@@ -533,8 +505,6 @@ static int test_shared_scenes(void) {
 }
 
 int main(void) {
-  const char *d = getenv("CV_TEST_DATA");
-  snprintf(data_dir, sizeof data_dir, "%s", d ? d : "tests/data");
   test_embedded_quad();
   test_hierarchy_trs();
   test_texture_transform();

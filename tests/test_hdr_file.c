@@ -3,6 +3,7 @@
  * truncated, malformed or too large. */
 #include "cv_image.h"
 #include "cv_test.h"
+#include "test_util.h"
 
 #include <stdint.h>
 #include <string.h>
@@ -138,19 +139,12 @@ static buf make_hdr(const char *magic, const char *format, int w, int h, int mod
   return b;
 }
 
-static void write_file(const char *path, const unsigned char *p, size_t n) {
-  FILE *f = fopen(path, "wb");
-  ASSERT_TRUE(f != NULL);
-  ASSERT_EQ(fwrite(p, 1, n, f), n);
-  ASSERT_EQ(fclose(f), 0);
-}
-
 static void check_read(const char *name, const char *magic, int w, int h, int mode) {
   char path[512];
   snprintf(path, sizeof path, "%s/%s", tmpdir, name);
   unsigned char *rgbe = NULL;
   buf b = make_hdr(magic, "32-bit_rle_rgbe", w, h, mode, &rgbe);
-  write_file(path, b.p, b.n);
+  cv_test_write_file(path, b.p, b.n);
   if (mode == RLE) ASSERT_TRUE(b.n < 4 * (size_t)w * h); /* the runs did compress */
   int rw = 0, rh = 0;
   float *rgb = NULL;
@@ -185,19 +179,15 @@ static void expect_error(const char *name, const void *data, size_t n, int code,
                          const char *words) {
   char path[512];
   snprintf(path, sizeof path, "%s/%s", tmpdir, name);
-  write_file(path, data, n);
+  cv_test_write_file(path, data, n);
   int w = -1, h = -1;
   float *rgb = (float *)&w; /* must be reset to NULL */
   cv_error err = {0};
   int rc = cv_hdr_read(path, &w, &h, &rgb, &err);
-  char msg[1024];
-  cv_error_format(&err, msg, sizeof msg);
-  if (rc != code) CV_FAIL("%s: got %d (%s), want %d", name, rc, msg, code);
+  cv_test_expect_error(name, rc, &err, code, path, words, NULL, 0);
   ASSERT_TRUE(rgb == NULL);
   ASSERT_EQ(w, 0);
   ASSERT_EQ(h, 0);
-  if (!strstr(msg, path)) CV_FAIL("%s: message \"%s\" does not name the file", name, msg);
-  if (words && !strstr(msg, words)) CV_FAIL("%s: message \"%s\" lacks \"%s\"", name, msg, words);
 }
 
 static void test_errors(void) {
@@ -283,7 +273,7 @@ static void test_lenient(void) {
   unsigned char *rgbe = NULL;
   buf b = make_hdr("#?RGBE", NULL, 9, 2, RLE, &rgbe);
   put_str(&b, "trailing bytes");
-  write_file(path, b.p, b.n);
+  cv_test_write_file(path, b.p, b.n);
   int w = 0, h = 0;
   float *rgb = NULL;
   cv_error err = {0};
@@ -297,18 +287,14 @@ static void test_lenient(void) {
 }
 
 int main(void) {
-  const char *base = getenv("TMPDIR");
-  snprintf(tmpdir, sizeof tmpdir, "%s/cv_test_hdr_XXXXXX", base && base[0] ? base : "/tmp");
-  ASSERT_TRUE(mkdtemp(tmpdir) != NULL);
+  cv_test_make_tmpdir(tmpdir, sizeof tmpdir, "cv_test_hdr");
   check_read("flat_small.hdr", "#?RADIANCE", 5, 3, FLAT); /* too narrow for RLE */
   check_read("flat_wide.hdr", "#?RADIANCE", 37, 4, FLAT); /* could be RLE, is not */
   check_read("rle.hdr", "#?RADIANCE", 300, 5, RLE);       /* runs and long literals */
   check_read("mixed.hdr", "#?RGBE", 37, 6, MIXED);        /* RLE and flat lines */
   test_lenient();
   test_errors();
-  char cmd[400];
-  snprintf(cmd, sizeof cmd, "rm -rf '%s'", tmpdir);
-  ASSERT_EQ(system(cmd), 0);
+  cv_test_remove_tree(tmpdir);
   printf("test_hdr_file: all passed\n");
   return 0;
 }

@@ -9,6 +9,7 @@
  * the mean. */
 #include "cv_render.h"
 #include "cv_test.h"
+#include "test_util.h"
 #include "vecmath.h"
 
 #include <math.h>
@@ -43,15 +44,7 @@ static cv_scene *load(const char *path) {
   cv_scene_options opt;
   cv_scene_options_default(&opt);
   opt.environment = CV_ENV_NONE; /* only the emissive quad lights the room */
-  cv_scene *s = NULL;
-  cv_error err;
-  cv_error_clear(&err);
-  int rc = cv_scene_load(path, &opt, &s, &err);
-  if (rc) {
-    char msg[1024];
-    CV_FAIL("cannot load %s: %s", path, cv_error_format(&err, msg, sizeof msg));
-  }
-  return s;
+  return cv_test_load_scene(path, &opt);
 }
 
 static void render(const cv_scene *s, uint64_t seed, cv_moments *m) {
@@ -79,10 +72,9 @@ static void compare(const char *what, const region_stat *a, const region_stat *b
 }
 
 int main(void) {
-  const char *data = getenv("CV_TEST_DATA");
   char obj_path[1024], gltf_path[1024];
-  snprintf(obj_path, sizeof obj_path, "%s/pair/pair.obj", data ? data : "tests/data");
-  snprintf(gltf_path, sizeof gltf_path, "%s/pair/pair.gltf", data ? data : "tests/data");
+  cv_test_data_path(obj_path, sizeof obj_path, "pair/pair.obj");
+  cv_test_data_path(gltf_path, sizeof gltf_path, "pair/pair.gltf");
   cv_scene *obj = load(obj_path), *gltf = load(gltf_path);
 
   /* Same structure: triangles, emitters, bounds, camera. */

@@ -4,33 +4,18 @@
  * message that names the right file and line. */
 #include "cv_test.h"
 #include "scene.h"
+#include "test_util.h"
 
 #include <dirent.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
-static char g_data[1024];
-
-static const char *data_path(const char *rel) {
-  static char buf[2048];
-  snprintf(buf, sizeof buf, "%s/obj/%s", g_data, rel);
-  return buf;
-}
-
-/* Loader only (no finalize), so tests see the meshes exactly as built. */
+/* tests/data/obj/<rel>, loader only (no finalize), so tests see the meshes
+ * exactly as built. */
 static cv_scene *load_obj(const char *rel) {
-  const char *path = data_path(rel);
-  cv_scene *s = cv__scene_new(path);
-  ASSERT_TRUE(s != NULL);
-  cv_error err;
-  cv_error_clear(&err);
-  int rc = cv__load_obj(s, path, &err);
-  if (rc) {
-    char buf[1024];
-    CV_FAIL("loading %s failed (%d): %s", rel, rc, cv_error_format(&err, buf, sizeof buf));
-  }
-  return s;
+  char path[2048];
+  return cv_test_load_raw(cv__load_obj, cv_test_data_path(path, sizeof path, "obj/%s", rel));
 }
 
 static uint64_t triangles(const cv_scene *s) {
@@ -340,23 +325,17 @@ static void expect_failure(const char *path, int code, const char *source, int l
   int rc = cv__load_obj(s, path, &err);
   cv_scene_free(s);
   char buf[1024];
-  cv_error_format(&err, buf, sizeof buf);
-  if (rc >= 0) CV_FAIL("%s loaded, expected an error", path);
-  if (rc != code || err.code != code)
-    CV_FAIL("%s: code %d (err %d), expected %d: %s", path, rc, err.code, code, buf);
-  ASSERT_TRUE(err.message[0] != 0);
   const char *base = strrchr(source, '/') ? strrchr(source, '/') + 1 : source;
-  if (!strstr(buf, base)) CV_FAIL("%s: error does not name %s: %s", path, base, buf);
+  cv_test_expect_error(path, rc, &err, code, base, message, buf, sizeof buf);
   if (strcmp(err.source, source) && !strstr(err.source, base))
     CV_FAIL("%s: error source is %s, expected %s", path, err.source, source);
   if (line && err.line != line)
     CV_FAIL("%s: error at line %d, expected %d: %s", path, err.line, line, buf);
-  if (!strstr(err.message, message)) CV_FAIL("%s: message lacks '%s': %s", path, message, buf);
 }
 
 static void test_invalid_folder(void) {
   char dir[2048];
-  snprintf(dir, sizeof dir, "%s/obj/invalid", g_data);
+  cv_test_data_path(dir, sizeof dir, "obj/invalid");
   for (size_t i = 0; i < NUM_INVALID; i++) {
     char path[4096], source[4096];
     snprintf(path, sizeof path, "%s/%s", dir, k_invalid[i].file);
@@ -398,14 +377,7 @@ static cv_scene *load_shared(const char *scenes, const char *rel, uint64_t want_
   cv_scene_options opt;
   cv_scene_options_default(&opt);
   opt.embree_threads = 1;
-  cv_scene *s = NULL;
-  cv_error err;
-  cv_error_clear(&err);
-  int rc = cv_scene_load(path, &opt, &s, &err);
-  if (rc) {
-    char buf[1024];
-    CV_FAIL("%s: %s", rel, cv_error_format(&err, buf, sizeof buf));
-  }
+  cv_scene *s = cv_test_load_scene(path, &opt);
   cv_scene_info info;
   cv_scene_get_info(s, &info);
   if (info.triangles != want_triangles)
@@ -420,9 +392,7 @@ static int test_shared_scenes(void) {
   char probe[4096];
   snprintf(probe, sizeof probe, "%s/cornell-original/CornellBox-Original.obj",
            scenes ? scenes : "");
-  FILE *f = scenes ? fopen(probe, "rb") : NULL;
-  if (!f) return 0;
-  fclose(f);
+  if (!scenes || !cv_test_file_exists(probe)) return 0;
 
   cv_scene *s = load_shared(scenes, "cornell-original/CornellBox-Original.obj", 36);
   ASSERT_EQ(s->num_materials, 8);
@@ -475,9 +445,7 @@ static int test_shared_scenes(void) {
 }
 
 int main(void) {
-  const char *data = getenv("CV_TEST_DATA");
-  if (!data) CV_SKIP("CV_TEST_DATA is not set");
-  snprintf(g_data, sizeof g_data, "%s", data);
+  if (!getenv("CV_TEST_DATA")) CV_SKIP("CV_TEST_DATA is not set");
   test_quad();
   test_polygons();
   test_negative_indices();

@@ -3,6 +3,7 @@
  * cutting and flipping bytes, plus the committed tests/data/textures/invalid. */
 #include "cv_test.h"
 #include "scene.h"
+#include "test_util.h"
 
 #include <dirent.h>
 #include <jpeglib.h>
@@ -122,10 +123,9 @@ static void expect_memory_failure(const uint8_t *data, size_t size, int code) {
   cv_error err;
   cv_error_clear(&err);
   int rc = cv__texture_load_memory(&t, data, size, 1, "damaged image", &err);
-  if (rc >= 0) CV_FAIL("a damaged image of %zu bytes decoded", size);
-  if (code && rc != code) CV_FAIL("code %d, expected %d: %s", rc, code, err.message);
-  ASSERT_EQ(err.code, rc);
-  ASSERT_TRUE(err.message[0] != 0);
+  char what[64];
+  snprintf(what, sizeof what, "a damaged image of %zu bytes", size);
+  cv_test_expect_error(what, rc, &err, code, NULL, NULL, NULL, 0);
   ASSERT_TRUE(strcmp(err.source, "damaged image") == 0);
   ASSERT_TRUE(t.rgba == NULL);
 }
@@ -135,22 +135,8 @@ static void expect_file_failure(const char *path, int code, const char *message)
   cv_error err;
   cv_error_clear(&err);
   int rc = cv__texture_load_file(&t, path, 0, &err);
-  char buf[1024];
-  cv_error_format(&err, buf, sizeof buf);
-  if (rc >= 0) CV_FAIL("%s decoded", path);
-  if (code && rc != code) CV_FAIL("%s: code %d, expected %d: %s", path, rc, code, buf);
-  ASSERT_TRUE(err.message[0] != 0);
   const char *base = strrchr(path, '/') ? strrchr(path, '/') + 1 : path;
-  if (!strstr(buf, base)) CV_FAIL("error does not name %s: %s", base, buf);
-  if (message && !strstr(err.message, message))
-    CV_FAIL("%s: message lacks '%s': %s", path, message, buf);
-}
-
-static void write_file(const char *path, const uint8_t *data, size_t size) {
-  FILE *f = fopen(path, "wb");
-  ASSERT_TRUE(f != NULL);
-  ASSERT_EQ(fwrite(data, 1, size, f), size);
-  ASSERT_EQ(fclose(f), 0);
+  cv_test_expect_error(path, rc, &err, code, base, message, NULL, 0);
 }
 
 /* A texture over caller-owned texels, for lookup tests. */
@@ -358,9 +344,9 @@ static void test_damaged_images(void) {
   snprintf(cut_png, sizeof cut_png, "%s/cut_in_half.png", dir);
   snprintf(cut_jpg, sizeof cut_jpg, "%s/cut_in_half.jpg", dir);
   snprintf(missing, sizeof missing, "%s/missing.png", dir);
-  write_file(good, jpg.data, jpg.size);
-  write_file(cut_png, png.data, png.size / 2);
-  write_file(cut_jpg, jpg.data, jpg.size / 2);
+  cv_test_write_file(good, jpg.data, jpg.size);
+  cv_test_write_file(cut_png, png.data, png.size / 2);
+  cv_test_write_file(cut_jpg, jpg.data, jpg.size / 2);
   cv_texture t;
   cv_error err;
   cv_error_clear(&err);
@@ -382,9 +368,8 @@ static void test_damaged_images(void) {
 
 /* tests/data/textures/invalid: each file fails and the error names it. */
 static void test_invalid_folder(void) {
-  const char *data = getenv("CV_TEST_DATA");
   char dir[2048];
-  snprintf(dir, sizeof dir, "%s/textures/invalid", data);
+  cv_test_data_path(dir, sizeof dir, "textures/invalid");
   static const struct {
     const char *file;
     int code;
