@@ -37,6 +37,9 @@ c_tests += [['test_gltf_loader', 'unit', [], 60]]
 c_tests += [['test_obj_gltf_pair', 'accuracy', [], 120]]
 # (glTF tests go here)
 
+# --- denoisers (daemon/cv_denoise.h): tests that every denoiser must pass ---
+# (denoiser tests go here)
+
 # --- image files (image/) ---
 c_tests += [['test_exr_file', 'unit', [], 30]]
 c_tests += [['test_hdr_file', 'unit', [], 30]]
@@ -46,7 +49,7 @@ test_env.set('CV_EXR_FIXTURE', exr_fixture_exe.full_path())
 
 foreach t : c_tests
   exe = executable(t[0], t[0] + '.c', include_directories: test_inc,
-    dependencies: [render_dep, image_dep, fixtures_dep] + t[2])
+    dependencies: [render_dep, image_dep, denoise_dep, fixtures_dep] + t[2])
   test(t[0], exe, suite: t[1], env: test_env, timeout: t[3],
     workdir: meson.current_build_dir())
 endforeach
