@@ -1,14 +1,13 @@
 /* cmd_render.c: `converge render`: load a scene, path-trace a fixed sample
  * count on this machine, write the moment buffers as a multi-channel EXR. */
+#include "args.h"
 #include "commands.h"
 #include "cv_image.h"
 #include "cv_render.h"
 #include "progress.h"
 
-#include <errno.h>
 #include <getopt.h>
 #include <inttypes.h>
-#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -42,51 +41,7 @@ static void render_usage(FILE *out) {
           MAX_SPP, MAX_SIDE);
 }
 
-/* Strict integer parse: the whole string, in [lo, hi]. */
-static int parse_int(const char *name, const char *text, long long lo, long long hi,
-                     long long *out) {
-  char *end;
-  errno = 0;
-  long long v = strtoll(text, &end, 10);
-  if (errno || end == text || *end != '\0' || v < lo || v > hi) {
-    fprintf(stderr, "converge render: %s must be an integer in [%lld, %lld], got '%s'\n", name, lo,
-            hi, text);
-    return -1;
-  }
-  *out = v;
-  return 0;
-}
-
-/* Parses "a,b,c" (or a single value when allow_scalar) into v. */
-static int parse_vec3(const char *name, const char *text, int allow_scalar, float v[3]) {
-  double d[3];
-  char *end;
-  const char *p = text;
-  int n = 0;
-  for (; n < 3; n++) {
-    errno = 0;
-    d[n] = strtod(p, &end);
-    if (errno || end == p || !isfinite(d[n])) break;
-    p = end;
-    if (*p == ',')
-      p++;
-    else if (*p == '\0') {
-      n++;
-      break;
-    } else
-      break;
-  }
-  if (*p == '\0' && n == 3) {
-    for (int i = 0; i < 3; i++) v[i] = (float)d[i];
-    return 0;
-  }
-  if (*p == '\0' && n == 1 && allow_scalar) {
-    v[0] = v[1] = v[2] = (float)d[0];
-    return 0;
-  }
-  fprintf(stderr, "converge render: %s must be three finite numbers X,Y,Z, got '%s'\n", name, text);
-  return -1;
-}
+static const char cmd_name[] = "converge render";
 
 static int parse_env(const char *text, cv_scene_options *opt) {
   if (strcmp(text, "auto") == 0)
@@ -97,7 +52,7 @@ static int parse_env(const char *text, cv_scene_options *opt) {
     opt->environment = CV_ENV_SKY;
   else if (strncmp(text, "constant:", 9) == 0) {
     opt->environment = CV_ENV_CONSTANT;
-    if (parse_vec3("--env constant:", text + 9, 1, opt->env_color)) return -1;
+    if (cv__parse_vec3(cmd_name, "--env constant:", text + 9, 1, opt->env_color)) return -1;
     if (opt->env_color[0] < 0 || opt->env_color[1] < 0 || opt->env_color[2] < 0) {
       fprintf(stderr, "converge render: --env constant radiance must be >= 0\n");
       return -1;
@@ -167,50 +122,50 @@ static int parse_args(int argc, char **argv, render_args *a) {
   while ((c = getopt_long(argc, argv, "o:qh", options, NULL)) != -1) {
     switch (c) {
       case OPT_SPP:
-        if (parse_int("--spp", optarg, 1, MAX_SPP, &a->spp)) return 2;
+        if (cv__parse_int(cmd_name, "--spp", optarg, 1, MAX_SPP, &a->spp)) return 2;
         break;
       case 'o':
         a->output = optarg;
         break;
       case OPT_WIDTH:
-        if (parse_int("--width", optarg, 1, MAX_SIDE, &v)) return 2;
+        if (cv__parse_int(cmd_name, "--width", optarg, 1, MAX_SIDE, &v)) return 2;
         a->settings.width = (int)v;
         break;
       case OPT_HEIGHT:
-        if (parse_int("--height", optarg, 1, MAX_SIDE, &v)) return 2;
+        if (cv__parse_int(cmd_name, "--height", optarg, 1, MAX_SIDE, &v)) return 2;
         a->settings.height = (int)v;
         break;
       case OPT_SEED:
-        if (parse_int("--seed", optarg, 0, INT64_MAX, &v)) return 2;
+        if (cv__parse_int(cmd_name, "--seed", optarg, 0, INT64_MAX, &v)) return 2;
         a->settings.seed = (uint64_t)v;
         break;
       case OPT_MAX_DEPTH:
-        if (parse_int("--max-depth", optarg, 1, 1024, &v)) return 2;
+        if (cv__parse_int(cmd_name, "--max-depth", optarg, 1, 1024, &v)) return 2;
         a->settings.max_depth = (int)v;
         break;
       case OPT_THREADS:
-        if (parse_int("--threads", optarg, 0, 1024, &v)) return 2;
+        if (cv__parse_int(cmd_name, "--threads", optarg, 0, 1024, &v)) return 2;
         a->settings.threads = (int)v;
         a->scene_options.embree_threads = (int)v;
         break;
       case OPT_CAMERA:
-        if (parse_int("--camera", optarg, 0, 1 << 20, &v)) return 2;
+        if (cv__parse_int(cmd_name, "--camera", optarg, 0, 1 << 20, &v)) return 2;
         a->scene_options.camera_index = (int)v;
         break;
       case OPT_CAMERA_POS:
-        if (parse_vec3("--camera-pos", optarg, 0, a->pos)) return 2;
+        if (cv__parse_vec3(cmd_name, "--camera-pos", optarg, 0, a->pos)) return 2;
         a->has_pos = 1;
         break;
       case OPT_CAMERA_TARGET:
-        if (parse_vec3("--camera-target", optarg, 0, a->target)) return 2;
+        if (cv__parse_vec3(cmd_name, "--camera-target", optarg, 0, a->target)) return 2;
         a->has_target = 1;
         break;
       case OPT_CAMERA_UP:
-        if (parse_vec3("--camera-up", optarg, 0, a->up)) return 2;
+        if (cv__parse_vec3(cmd_name, "--camera-up", optarg, 0, a->up)) return 2;
         a->has_up = 1;
         break;
       case OPT_FOV:
-        if (parse_vec3("--fov", optarg, 1, f3) || !(f3[0] > 0.0f && f3[0] < 180.0f)) {
+        if (cv__parse_vec3(cmd_name, "--fov", optarg, 1, f3) || !(f3[0] > 0.0f && f3[0] < 180.0f)) {
           fprintf(stderr, "converge render: --fov must be in (0, 180) degrees, got '%s'\n", optarg);
           return 2;
         }

@@ -5,5 +5,6 @@
 #define CV_COMMANDS_H
 
 int cv_cmd_render(int argc, char **argv);
+int cv_cmd_denoise(int argc, char **argv);
 
 #endif

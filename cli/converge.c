@@ -11,6 +11,7 @@ static void usage(FILE *out) {
           "commands:\n"
           "  render [SCENE]   path-trace SCENE (.obj, .gltf, .glb or a built-in name;\n"
           "                   default cornell-box) into a multi-channel OpenEXR file\n"
+          "  denoise IN.exr   denoise a rendered EXR (-o OUT.exr; --denoiser NAME)\n"
           "\n"
           "`converge <command> --help` describes a command's options.\n");
 }
@@ -26,6 +27,7 @@ int main(int argc, char **argv) {
     return 0;
   }
   if (strcmp(argv[1], "render") == 0) return cv_cmd_render(argc - 1, argv + 1);
+  if (strcmp(argv[1], "denoise") == 0) return cv_cmd_denoise(argc - 1, argv + 1);
   fprintf(stderr, "converge: unknown command '%s' (try `converge --help`)\n", argv[1]);
   return 2;
 }

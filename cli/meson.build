@@ -1,3 +1,4 @@
-# cli: the `converge` command (render now; submit/wait/fetch with the farm).
-converge_exe = executable('converge', 'converge.c', 'cmd_render.c', 'progress.c',
+# cli: the `converge` command (render, denoise now; submit/wait/fetch with the farm).
+converge_exe = executable('converge',
+  'converge.c', 'args.c', 'cmd_render.c', 'cmd_denoise.c', 'progress.c',
   dependencies: [render_dep, image_dep, denoise_dep], install: true)

@@ -3,7 +3,8 @@
 # code in this library, so the CLI, tests and benchmarks call it directly.
 daemon_inc = include_directories('.')
 denoise_lib = static_library('cv_denoise',
-  'denoise.c', 'parallel.c', 'denoise_nlm.c', 'denoise_regression.c',
+  'denoise.c', 'parallel.c', 'denoise_nlm.c', 'nlm_prefilter.c', 'denoise_regression.c',
+  'box_filter_regression.c', 'feature_prefilter_regression.c',
   include_directories: daemon_inc,
   dependencies: [proto_dep, threads_dep, m_dep])
 denoise_dep = declare_dependency(link_with: denoise_lib, include_directories: daemon_inc,

@@ -38,6 +38,7 @@ c_tests += [['test_obj_gltf_pair', 'accuracy', [], 120]]
 # (glTF tests go here)
 
 # --- denoisers (daemon/cv_denoise.h): tests that every denoiser must pass ---
+c_tests += [['test_denoise', 'unit', [], 60]]
 # (denoiser tests go here)
 
 # --- image files (image/) ---
@@ -59,6 +60,7 @@ sh_tests = []
 # --- CLI and external readers ---
 sh_tests += [['test_cli_errors', 'integration', 120]]
 sh_tests += [['test_exr_readers', 'integration', 60]]
+sh_tests += [['test_cli_denoise', 'integration', 120]]
 # (shell tests go here)
 
 foreach t : sh_tests

@@ -1,0 +1,67 @@
+/* args.c: strict option-value parsers for the `converge` subcommands: a
+ * value is accepted only if all of it parses and it is in range, so typos
+ * ("--spp 1O", "--fov 40deg") are errors instead of silently truncated. */
+#include "args.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+
+int cv__parse_int(const char *cmd, const char *name, const char *text, long long lo, long long hi,
+                  long long *out) {
+  char *end;
+  errno = 0;
+  long long v = strtoll(text, &end, 10);
+  if (errno || end == text || *end != '\0' || v < lo || v > hi) {
+    fprintf(stderr, "%s: %s must be an integer in [%lld, %lld], got '%s'\n", cmd, name, lo, hi,
+            text);
+    return -1;
+  }
+  *out = v;
+  return 0;
+}
+
+int cv__parse_double(const char *cmd, const char *name, const char *text, double *out) {
+  char *end;
+  errno = 0;
+  double v = strtod(text, &end);
+  /* ERANGE also flags underflow to a denormal; only overflow is an error. */
+  if (end == text || *end != '\0' || !isfinite(v) || (errno == ERANGE && fabs(v) > 1.0)) {
+    fprintf(stderr, "%s: %s must be a finite number, got '%s'\n", cmd, name, text);
+    return -1;
+  }
+  *out = v;
+  return 0;
+}
+
+int cv__parse_vec3(const char *cmd, const char *name, const char *text, int allow_scalar,
+                   float v[3]) {
+  double d[3];
+  char *end;
+  const char *p = text;
+  int n = 0;
+  for (; n < 3; n++) {
+    errno = 0;
+    d[n] = strtod(p, &end);
+    if (errno || end == p || !isfinite(d[n])) break;
+    p = end;
+    if (*p == ',')
+      p++;
+    else if (*p == '\0') {
+      n++;
+      break;
+    } else
+      break;
+  }
+  if (*p == '\0' && n == 3) {
+    for (int i = 0; i < 3; i++) v[i] = (float)d[i];
+    return 0;
+  }
+  if (*p == '\0' && n == 1 && allow_scalar) {
+    v[0] = v[1] = v[2] = (float)d[0];
+    return 0;
+  }
+  fprintf(stderr, "%s: %s must be three finite numbers X,Y,Z, got '%s'\n", cmd, name, text);
+  return -1;
+}

@@ -1,0 +1,363 @@
+/* cmd_denoise.c: `converge denoise`: read an EXR in the renderer's channel
+ * layout, run one of the built-in denoisers on it, and write every input
+ * channel back with R,G,B replaced by the denoised colour and the noisy
+ * colour kept in noisy.R/G/B (so a denoised file can be denoised again, or
+ * compared with its input, without the original). */
+#include "args.h"
+#include "commands.h"
+#include "cv_denoise.h"
+#include "cv_image.h"
+#include "progress.h"
+
+#include <getopt.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define MAX_PARAMS 32
+#define MAX_PARAM_NAME 64
+
+static const char cmd_name[] = "converge denoise";
+
+static void denoise_usage(FILE *out) {
+  fprintf(out,
+          "usage: converge denoise IN.exr -o OUT.exr [options]\n"
+          "\n"
+          "IN.exr holds the renderer's channels: the noisy colour (noisy.R/G/B if\n"
+          "present, else R,G,B), variance.R/G/B, albedo.R/G/B, normal.X/Y/Z and depth.Z.\n"
+          "OUT.exr gets every input channel, noisy.R/G/B = the noisy colour,\n"
+          "R,G,B = the denoised colour, and the attribute converge:denoiser.\n"
+          "\n"
+          "  -o, --output FILE      output OpenEXR file (required)\n"
+          "  --denoiser NAME        which denoiser (default: the first listed below)\n"
+          "  --threads N            threads (default 0: all cores)\n"
+          "  --param NAME=VALUE     a numeric parameter of the denoiser (repeatable)\n"
+          "  -q, --quiet            no summary line\n"
+          "\n"
+          "denoisers:");
+  for (const char *const *n = cv_denoiser_names(); *n; n++) fprintf(out, " %s", *n);
+  fprintf(out, "\n");
+}
+
+typedef struct denoise_param {
+  char name[MAX_PARAM_NAME];
+  double value;
+} denoise_param;
+
+typedef struct denoise_args {
+  const char *input;
+  const char *output;
+  const char *denoiser; /* NULL = the default */
+  int threads;
+  int quiet;
+  int num_params;
+  denoise_param params[MAX_PARAMS];
+} denoise_args;
+
+enum { OPT_DENOISER = 256, OPT_THREADS, OPT_PARAM };
+
+/* Splits "NAME=VALUE" into p. Returns 0 or -1 (message printed). */
+static int parse_param(const char *text, denoise_param *p) {
+  const char *eq = strchr(text, '=');
+  if (!eq || eq == text) {
+    fprintf(stderr, "%s: --param must be NAME=VALUE, got '%s'\n", cmd_name, text);
+    return -1;
+  }
+  size_t len = (size_t)(eq - text);
+  if (len >= sizeof p->name) {
+    fprintf(stderr, "%s: --param name '%.*s' is too long (max %d characters)\n", cmd_name, (int)len,
+            text, MAX_PARAM_NAME - 1);
+    return -1;
+  }
+  memcpy(p->name, text, len);
+  p->name[len] = '\0';
+  char label[MAX_PARAM_NAME + 16];
+  snprintf(label, sizeof label, "--param %s", p->name);
+  return cv__parse_double(cmd_name, label, eq + 1, &p->value);
+}
+
+/* Returns 0 to go on, -1 after --help, or the exit code to stop with. */
+static int parse_args(int argc, char **argv, denoise_args *a) {
+  static const struct option options[] = {
+      {"output", required_argument, 0, 'o'},
+      {"denoiser", required_argument, 0, OPT_DENOISER},
+      {"threads", required_argument, 0, OPT_THREADS},
+      {"param", required_argument, 0, OPT_PARAM},
+      {"quiet", no_argument, 0, 'q'},
+      {"help", no_argument, 0, 'h'},
+      {0, 0, 0, 0},
+  };
+  memset(a, 0, sizeof *a);
+  long long v;
+  optind = 1;
+  opterr = 0;
+  int c;
+  while ((c = getopt_long(argc, argv, "o:qh", options, NULL)) != -1) {
+    switch (c) {
+      case 'o':
+        a->output = optarg;
+        break;
+      case OPT_DENOISER:
+        a->denoiser = optarg;
+        break;
+      case OPT_THREADS:
+        if (cv__parse_int(cmd_name, "--threads", optarg, 0, 1024, &v)) return 2;
+        a->threads = (int)v;
+        break;
+      case OPT_PARAM:
+        if (a->num_params >= MAX_PARAMS) {
+          fprintf(stderr, "%s: at most %d --param options\n", cmd_name, MAX_PARAMS);
+          return 2;
+        }
+        if (parse_param(optarg, &a->params[a->num_params])) return 2;
+        a->num_params++;
+        break;
+      case 'q':
+        a->quiet = 1;
+        break;
+      case 'h':
+        denoise_usage(stdout);
+        return -1;
+      default:
+        fprintf(stderr, "%s: unknown or incomplete option '%s' (see --help)\n", cmd_name,
+                argv[optind - 1]);
+        return 2;
+    }
+  }
+  if (optind < argc) a->input = argv[optind++];
+  if (optind < argc) {
+    fprintf(stderr, "%s: unexpected argument '%s' (one input file at a time)\n", cmd_name,
+            argv[optind]);
+    return 2;
+  }
+  if (!a->input) {
+    fprintf(stderr, "%s: an input IN.exr is required\n", cmd_name);
+    return 2;
+  }
+  if (!a->output) {
+    fprintf(stderr, "%s: -o OUT.exr is required\n", cmd_name);
+    return 2;
+  }
+  return 0;
+}
+
+/* The renderer's channels, gathered into the interleaved buffers the
+ * denoiser takes. All new (free_buffers). */
+typedef struct denoise_buffers {
+  float *color, *variance, *albedo, *normal, *depth, *out;
+} denoise_buffers;
+
+static void free_buffers(denoise_buffers *b) {
+  free(b->color);
+  free(b->variance);
+  free(b->albedo);
+  free(b->normal);
+  free(b->depth);
+  free(b->out);
+  memset(b, 0, sizeof *b);
+}
+
+/* Interleaves the k named planes into a new buffer of k floats per pixel.
+ * Returns NULL (message printed) if a channel is missing or memory runs out. */
+static float *gather(const cv_image *img, const char *path, const char *const *names, int k) {
+  const float *planes[3];
+  for (int c = 0; c < k; c++) {
+    planes[c] = cv_image_channel_data(img, names[c]);
+    if (!planes[c]) {
+      fprintf(stderr, "%s: %s has no channel '%s' (need %s", cmd_name, path, names[c], names[0]);
+      for (int j = 1; j < k; j++) fprintf(stderr, ", %s", names[j]);
+      fprintf(stderr, "; is it a `converge render` output?)\n");
+      return NULL;
+    }
+  }
+  size_t n = (size_t)img->width * (size_t)img->height;
+  float *buf = malloc(n * (size_t)k * sizeof *buf);
+  if (!buf) {
+    fprintf(stderr, "%s: out of memory for a %dx%d image\n", cmd_name, img->width, img->height);
+    return NULL;
+  }
+  for (size_t i = 0; i < n; i++)
+    for (int c = 0; c < k; c++) buf[i * (size_t)k + (size_t)c] = planes[c][i];
+  return buf;
+}
+
+static const char *const rgb_names[] = {"R", "G", "B"};
+static const char *const noisy_names[] = {"noisy.R", "noisy.G", "noisy.B"};
+
+/* Fills b from img. Returns 0 or 1 (message printed). */
+static int load_buffers(const cv_image *img, const char *path, denoise_buffers *b) {
+  static const char *const variance_names[] = {"variance.R", "variance.G", "variance.B"};
+  static const char *const albedo_names[] = {"albedo.R", "albedo.G", "albedo.B"};
+  static const char *const normal_names[] = {"normal.X", "normal.Y", "normal.Z"};
+  static const char *const depth_names[] = {"depth.Z"};
+  /* A file this command wrote has the noisy colour in noisy.* and the
+   * denoised one in R,G,B; denoising it again must start from the noise. */
+  int has_noisy = cv_image_channel_data(img, "noisy.R") || cv_image_channel_data(img, "noisy.G") ||
+                  cv_image_channel_data(img, "noisy.B");
+  memset(b, 0, sizeof *b);
+  b->color = gather(img, path, has_noisy ? noisy_names : rgb_names, 3);
+  if (b->color) b->variance = gather(img, path, variance_names, 3);
+  if (b->variance) b->albedo = gather(img, path, albedo_names, 3);
+  if (b->albedo) b->normal = gather(img, path, normal_names, 3);
+  if (b->normal) b->depth = gather(img, path, depth_names, 1);
+  if (b->depth) {
+    size_t n = (size_t)img->width * (size_t)img->height;
+    b->out = malloc(n * 3 * sizeof *b->out);
+    if (!b->out)
+      fprintf(stderr, "%s: out of memory for a %dx%d image\n", cmd_name, img->width, img->height);
+  }
+  if (!b->out) {
+    free_buffers(b);
+    return 1;
+  }
+  /* The denoiser only says "not finite"; say where, since a file can hold
+   * anything. */
+  size_t n = (size_t)img->width * (size_t)img->height * 3;
+  for (size_t i = 0; i < n; i++)
+    if (!isfinite(b->color[i])) {
+      size_t p = i / 3;
+      fprintf(stderr, "%s: %s: channel %s is not finite at pixel (%zu, %zu)\n", cmd_name, path,
+              (has_noisy ? noisy_names : rgb_names)[i % 3], p % (size_t)img->width,
+              p / (size_t)img->width);
+      free_buffers(b);
+      return 1;
+    }
+  return 0;
+}
+
+/* The output image: every input channel except the colour ones, then the
+ * noisy and the denoised colour; the input's attributes plus the
+ * denoiser's. out is new on success. Returns 0 or 1 (message printed). */
+static int build_output(const cv_image *in, const denoise_args *a, const char *denoiser,
+                        const denoise_buffers *b, cv_image *out) {
+  if (cv_image_init(out, in->width, in->height)) return 1;
+  size_t n = (size_t)in->width * (size_t)in->height;
+  for (int i = 0; i < in->num_channels; i++) {
+    const char *name = in->channels[i].name;
+    int colour = 0;
+    for (int c = 0; c < 3; c++)
+      if (strcmp(name, rgb_names[c]) == 0 || strcmp(name, noisy_names[c]) == 0) colour = 1;
+    if (colour) continue;
+    float *plane = cv_image_add_channel(out, name);
+    if (!plane) goto no_channel;
+    memcpy(plane, in->channels[i].data, n * sizeof *plane);
+  }
+  for (int c = 0; c < 3; c++) {
+    float *noisy = cv_image_add_channel(out, noisy_names[c]);
+    float *denoised = cv_image_add_channel(out, rgb_names[c]);
+    if (!noisy || !denoised) goto no_channel;
+    for (size_t i = 0; i < n; i++) {
+      noisy[i] = b->color[i * 3 + (size_t)c];
+      denoised[i] = b->out[i * 3 + (size_t)c];
+    }
+  }
+  for (int i = 0; i < in->num_attributes; i++)
+    if (cv_image_set_attribute(out, in->attributes[i].name, in->attributes[i].value))
+      goto no_attribute;
+  if (cv_image_set_attribute(out, "converge:denoiser", denoiser)) goto no_attribute;
+  if (a->num_params > 0) {
+    /* "name=value ..." with %.17g, so the run can be repeated exactly. */
+    char text[sizeof out->attributes[0].value];
+    size_t len = 0;
+    text[0] = '\0';
+    for (int i = 0; i < a->num_params && len < sizeof text; i++)
+      len += (size_t)snprintf(text + len, sizeof text - len, "%s%s=%.17g", i ? " " : "",
+                              a->params[i].name, a->params[i].value);
+    if (len >= sizeof text || cv_image_set_attribute(out, "converge:denoiser_params", text))
+      goto no_attribute;
+  }
+  return 0;
+no_channel:
+  fprintf(stderr, "%s: cannot add the output channels (out of memory, or %s already has %d)\n",
+          cmd_name, a->input, CV_IMAGE_MAX_CHANNELS);
+  cv_image_free(out);
+  return 1;
+no_attribute:
+  fprintf(stderr, "%s: too many or too long attributes for the output (from %s)\n", cmd_name,
+          a->input);
+  cv_image_free(out);
+  return 1;
+}
+
+int cv_cmd_denoise(int argc, char **argv) {
+  denoise_args a;
+  int rc = parse_args(argc, argv, &a);
+  if (rc) return rc < 0 ? 0 : rc;
+
+  char buf[CV_ERROR_MESSAGE_MAX + 300];
+  cv_error err = {0};
+  /* Usage errors (a wrong name or parameter) first, before reading a file. */
+  cv_denoiser *d = NULL;
+  if (cv_denoiser_new(a.denoiser, &d, &err)) {
+    fprintf(stderr, "%s: %s\n", cmd_name, cv_error_format(&err, buf, sizeof buf));
+    return err.code == CV_ENOMEM ? 1 : 2;
+  }
+  cv_denoiser_set_threads(d, a.threads);
+  for (int i = 0; i < a.num_params; i++) {
+    cv_error_clear(&err);
+    if (cv_denoiser_set_param(d, a.params[i].name, a.params[i].value, &err)) {
+      fprintf(stderr, "%s: --param %s=%g: %s\n", cmd_name, a.params[i].name, a.params[i].value,
+              cv_error_format(&err, buf, sizeof buf));
+      cv_denoiser_release(d);
+      return 2;
+    }
+  }
+  const char *name = cv_denoiser_name(d);
+
+  double t0 = cv_now();
+  cv_image in;
+  cv_error_clear(&err);
+  if (cv_exr_read(a.input, &in, &err)) {
+    fprintf(stderr, "%s: %s\n", cmd_name, cv_error_format(&err, buf, sizeof buf));
+    cv_denoiser_release(d);
+    return 1;
+  }
+  denoise_buffers b;
+  if (load_buffers(&in, a.input, &b)) {
+    cv_image_free(&in);
+    cv_denoiser_release(d);
+    return 1;
+  }
+  cv_denoise_guides g = {
+      .width = in.width,
+      .height = in.height,
+      .variance = b.variance,
+      .albedo = b.albedo,
+      .normal = b.normal,
+      .depth = b.depth,
+  };
+  double t1 = cv_now();
+  cv_error_clear(&err);
+  rc = cv_denoiser_commit(d, &g, &err);
+  double t2 = cv_now();
+  if (rc) {
+    fprintf(stderr, "%s: %s: %s\n", cmd_name, a.input, cv_error_format(&err, buf, sizeof buf));
+  } else {
+    rc = cv_denoiser_execute(d, b.color, b.out);
+    if (rc)
+      fprintf(stderr, "%s: %s: the %s denoiser failed: %s\n", cmd_name, a.input, name,
+              cv_strerror(rc));
+  }
+  double t3 = cv_now();
+  cv_image out;
+  if (rc == 0 && (rc = build_output(&in, &a, name, &b, &out)) == 0) {
+    cv_error_clear(&err);
+    rc = cv_exr_write(a.output, &out, &err);
+    if (rc) fprintf(stderr, "%s: %s\n", cmd_name, cv_error_format(&err, buf, sizeof buf));
+    cv_image_free(&out);
+  }
+  if (rc == 0 && !a.quiet) {
+    double mp = (double)in.width * in.height * 1e-6;
+    fprintf(stderr,
+            "converge: denoised %s (%dx%d) with %s: read %.3f s, commit %.3f s, execute %.3f s "
+            "(%.0f ms/MP); wrote %s\n",
+            a.input, in.width, in.height, name, t1 - t0, t2 - t1, t3 - t2,
+            mp > 0.0 ? (t3 - t1) * 1e3 / mp : 0.0, a.output);
+  }
+  free_buffers(&b);
+  cv_image_free(&in);
+  cv_denoiser_release(d);
+  return rc ? 1 : 0;
+}

@@ -1,0 +1,57 @@
+/* nlm_prefilter.h: the parts of the nlm denoiser shared between its files:
+ * the padded-plane geometry, a vectorisable exp, and the commit-time
+ * feature prefilter. Internal to daemon/. */
+#ifndef CV_NLM_PREFILTER_H
+#define CV_NLM_PREFILTER_H
+
+#include <stddef.h>
+#include <stdint.h>
+#include <string.h>
+
+/* Planes of floats, width x height pixels with `border` replicated pixels
+ * on every side, rows of pw = width + 2 border floats. */
+typedef struct cv__nlm_geom {
+  int width, height, border, pw, ph;
+} cv__nlm_geom;
+
+/* Index of pixel (x, y) in a padded plane; x, y may reach into the border. */
+static inline size_t cv__nlm_idx(const cv__nlm_geom *g, int x, int y) {
+  return (size_t)(y + g->border) * (size_t)g->pw + (size_t)(x + g->border);
+}
+
+/* Fills the border of a padded plane by replicating its edge pixels. */
+void cv__nlm_pad(const cv__nlm_geom *g, float *plane);
+
+/* e^x for x <= 0, written so that GCC vectorises it (with no-trapping-math);
+ * exactly 0 below -88. Relative error ~2e-7 and continuous to that precision
+ * across the range reduction, so weights built from it stay smooth under
+ * finite differences. */
+static inline float cv__nlm_exp_neg(float x) {
+  float t = x * 1.44269504f;
+  t = t < -150.0f ? -150.0f : t;
+  float r = (t + 12582912.0f) - 12582912.0f; /* round to nearest integer */
+  float f = (t - r) * 0.693147181f;          /* |f| <= ln2 / 2 */
+  float p = 1.0f + f * (1.0f + f * (0.5f + f * (0.166666672f + f * (0.0416666679f +
+                                                                    f * (0.00833333377f + f * 0.00138888892f)))));
+  int32_t n = (int32_t)r;
+  n = n < -127 ? -127 : n; /* 2^-127 -> bits 0: exactly 0 */
+  int32_t bits = (n + 127) << 23;
+  float scale;
+  memcpy(&scale, &bits, sizeof scale);
+  return p * scale;
+}
+
+/* Non-local-means prefilter of nch (<= CV__NLM_PREFILTER_MAX_CH) feature
+ * channels, each with its variance of the mean: patch distances normalised
+ * by the variances, so a feature with zero variance is returned unchanged.
+ * val, var: borrowed padded planes (borders filled). out: nch padded planes
+ * (interior written, borders filled). reduction: a padded plane receiving
+ * sum w^2 / (sum w)^2, the factor by which the filter scales a pixel's
+ * variance. Features are fixed at commit, so the weights may use any
+ * function (here exp(-max(0, d))). Runs on `threads` threads; returns 0 or
+ * CV_ENOMEM. Requires radius + patch <= g->border. */
+#define CV__NLM_PREFILTER_MAX_CH 7
+int cv__nlm_prefilter(const cv__nlm_geom *g, int nch, const float *const *val, const float *const *var,
+                      float *const *out, float *reduction, int radius, int patch, double k, int threads);
+
+#endif
