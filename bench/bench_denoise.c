@@ -773,6 +773,24 @@ int main(int argc, char **argv) {
     for (int i = 0; i < num_pick_scenes; i++)
       wanted_scene[si] |= strcmp(pick_scenes[i], scenes[si].name) == 0;
   }
+  for (int i = 0; i < num_pick_scenes; i++) {
+    int known = 0;
+    for (int si = 0; si < NUM_SCENES; si++) known |= strcmp(pick_scenes[i], scenes[si].name) == 0;
+    if (!known) {
+      fprintf(stderr, "bench_denoise: no scene called '%s' (have:", pick_scenes[i]);
+      for (int si = 0; si < NUM_SCENES; si++) fprintf(stderr, " %s", scenes[si].name);
+      fprintf(stderr, ")\n");
+      return 2;
+    }
+  }
+  for (int i = 0; i < num_pick_denoisers; i++) {
+    int known = 0;
+    for (int d = 0; d < num_denoisers; d++) known |= strcmp(pick_denoisers[i], denoisers[d]) == 0;
+    if (!known) {
+      fprintf(stderr, "bench_denoise: no denoiser called '%s'\n", pick_denoisers[i]);
+      return 2;
+    }
+  }
   if (mkdir_p(cache_dir) != 0) {
     fprintf(stderr, "bench_denoise: cannot create the cache directory %s: %s\n", cache_dir,
             strerror(errno));

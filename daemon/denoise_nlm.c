@@ -5,17 +5,19 @@
  * commit (nlm_prefilter.c).
  *
  * D(y) must be smooth in the colour y (METHOD.md 3): everything that depends
- * on y -- the patch distance and its weight -- goes through smooth functions
- * only; max/min/thresholds appear only on quantities fixed at commit
- * (features, variances). The weight of a neighbour q of p is
+ * on y -- the colour distance and its weight -- goes through smooth
+ * functions only; max/min/thresholds appear only on quantities fixed at
+ * commit (features, variances). The weight of a neighbour q of p is
  *
- *   w = exp(-F(p,q)) * (1 + exp(2 C(p,q)))^(-1/2)
+ *   w = exp(-F(p,q) - (C + sqrt(C^2 + 1)) / 2)
  *
- * with F the feature distance and C the mean variance-normalised colour
- * distance over a patch: a softplus of C (sharpness 1/2), so w ~ exp(-C) for
- * dissimilar patches and ~1 for patches equal within their noise, with no
- * kink at C = 0. With zero variance C is a difference over a tiny epsilon, so
- * only identical patches mix and the filter is the identity.
+ * with F the feature distance and C the variance-normalised colour distance
+ * (a patch term plus a centre-pixel term, see color_scales). The hyperbola
+ * is a smooth max(C, 0): w ~ exp(-C) for dissimilar patches and ~1 for
+ * patches equal within their noise (C < 0), with no kink. The output is
+ * sum w u_q / sum w, multiplied back by the albedo: linear in y for fixed
+ * weights, so textures stay sharp. With zero variance C is a difference over
+ * a tiny epsilon, so only identical patches mix: the identity.
  *
  * The work is done in tiles: for each tile and each window offset the
  * per-pixel distance, its separable box sum and the weights live in small
@@ -27,7 +29,7 @@
  * never enable floating-point traps. Changes no results: values are the same
  * IEEE operations in the same order. */
 #if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC optimize("no-trapping-math")
+#pragma GCC optimize("no-trapping-math", "fp-contract=off")
 #endif
 
 #include "denoise_impl.h"
@@ -66,9 +68,6 @@ typedef struct nlm_params {
   double feature_k;    /* strength of the feature prefilter */
   double k;            /* colour strength: patch distances in units of 2 k^2 v */
   double k_center;     /* the same for the centre pixel's own distance */
-  int xmode;
-  int sparse;
-  double demod_noise;
   double sigma_albedo; /* albedo difference (summed squared over RGB) scale */
   double sigma_normal; /* normal difference scale */
   double sigma_depth;  /* depth difference in units of the local depth gradient */
@@ -78,25 +77,29 @@ typedef struct nlm_params {
 
 enum {
   P_M0, P_M1, P_M2,    /* demodulation factor clamp(albedo,0,1) + eps */
-  P_CR, P_CA,          /* colour patch distance = sum d * CR - CA */
-  P_CR0, P_CA0,        /* centre pixel distance = d * CR0 - CA0 */
+  P_CR, P_CR0,         /* colour distance scales: patch and centre */
   P_A0, P_A1, P_A2,    /* albedo (prefiltered) */
   P_N0, P_N1, P_N2,    /* normal (prefiltered) */
   P_Z,                 /* depth (prefiltered) */
-  P_VA, P_VN, P_VZ,    /* their remaining variances, summed over channels */
   P_RA, P_RN,          /* 1 / (sigma^2 + V_p): albedo and normal */
   P_CZ, P_GZ,          /* depth denominator: cz + |offset|^2 gz */
   P_U0, P_U1, P_U2,    /* execute scratch: demodulated colour */
   NUM_PLANES
 };
 
-/* Commit-time scratch planes. */
+/* Commit-time scratch planes. The first 12 live in main planes that are
+ * written only after the features are prepared (fewer fresh pages). */
 enum {
   T_F0,                /* 7 raw features: albedo RGB, normal XYZ, depth */
   T_FV0 = T_F0 + 7,    /* their variances per channel */
-  T_RED = T_FV0 + 7,   /* prefilter variance reduction */
+  T_RED = T_FV0 + 7,   /* prefilter variance reduction, then the colour variance */
+  T_VA, T_VN, T_VZ,    /* the features' remaining variances, summed over channels */
   NUM_TEMP
 };
+static const int temp_in_main[] = {P_U0, P_U1, P_U2, P_M0, P_M1, P_M2, P_CR,
+                                   P_CR0, P_RA, P_RN, P_CZ, P_GZ};
+#define NUM_TEMP_IN_MAIN ((int)(sizeof temp_in_main / sizeof temp_in_main[0]))
+#define NUM_TEMP_OWN (NUM_TEMP - NUM_TEMP_IN_MAIN)
 
 typedef struct nlm_state {
   nlm_params prm;
@@ -109,19 +112,19 @@ typedef struct nlm_state {
 static void *create(void) {
   nlm_state *s = calloc(1, sizeof *s);
   if (!s) return NULL;
-  s->prm.radius = 8;
-  s->prm.patch = 3;
+  s->prm.radius = 6;
+  s->prm.patch = 2;
   s->prm.var_radius = 1;
-  s->prm.feature_radius = 4;
+  s->prm.feature_radius = 2;
   s->prm.feature_patch = 1;
-  s->prm.feature_k = 1.0;
-  s->prm.k = 0.5;
-  s->prm.k_center = 2.0;
-  s->prm.sigma_albedo = 0.1;
+  s->prm.feature_k = 2.0;
+  s->prm.k = 0.8;
+  s->prm.k_center = 6.0;
+  s->prm.sigma_albedo = 0.3;
   s->prm.sigma_normal = 0.3;
   s->prm.sigma_depth = 2.0;
   s->prm.depth_tol = 0.02;
-  s->prm.albedo_eps = 0.02;
+  s->prm.albedo_eps = 0.05;
   return s;
 }
 
@@ -155,9 +158,6 @@ static int set_param(void *state, const char *name, double v, cv_error *err) {
       {"feature_k", 0, 0.01, 100, NULL, &s->prm.feature_k},
       {"k", 0, 0.01, 100, NULL, &s->prm.k},
       {"k_center", 0, 0.01, 1e4, NULL, &s->prm.k_center},
-      {"xmode", 1, 0, 10, &s->prm.xmode, NULL},
-      {"sparse", 1, 0, 15, &s->prm.sparse, NULL},
-      {"demod_noise", 0, 0, 100, NULL, &s->prm.demod_noise},
       {"sigma_albedo", 0, 1e-4, 1e4, NULL, &s->prm.sigma_albedo},
       {"sigma_normal", 0, 1e-4, 1e4, NULL, &s->prm.sigma_normal},
       {"sigma_depth", 0, 1e-4, 1e4, NULL, &s->prm.sigma_depth},
@@ -193,80 +193,110 @@ static float to_float(double v) {
 
 static float clamp_var(double v) { return v > VAR_MAX ? VAR_MAX : (float)v; }
 
-/* Median of the (2r+1)^2 neighbourhood (r <= border) of a padded plane
- * into dst, padded. */
-static void median_plane(const nlm_state *s, const float *src, float *dst, int r) {
+#define SORT2(a, b)             \
+  do {                          \
+    float lo_ = a < b ? a : b;  \
+    b = a < b ? b : a;          \
+    a = lo_;                    \
+  } while (0)
+
+/* Median of the (2r+1)^2 neighbourhood (r <= border) of pixel (x, y) of
+ * a padded plane; for r = 1 a branch-free network (Paeth's median of 9). */
+static float median_at(const nlm_state *s, const float *src, int x, int y, int r) {
+  if (r == 1) {
+    const float *a = src + pidx(s, x - 1, y - 1), *b = a + s->g.pw, *c = b + s->g.pw;
+    float p0 = a[0], p1 = a[1], p2 = a[2], p3 = b[0], p4 = b[1], p5 = b[2], p6 = c[0], p7 = c[1], p8 = c[2];
+    SORT2(p1, p2); SORT2(p4, p5); SORT2(p7, p8); SORT2(p0, p1); SORT2(p3, p4); SORT2(p6, p7);
+    SORT2(p1, p2); SORT2(p4, p5); SORT2(p7, p8); SORT2(p0, p3); SORT2(p5, p8); SORT2(p4, p7);
+    SORT2(p3, p6); SORT2(p1, p4); SORT2(p2, p5); SORT2(p4, p7); SORT2(p4, p2); SORT2(p6, p4);
+    SORT2(p4, p2);
+    return p4;
+  }
   float win[(2 * MAX_VAR_RADIUS + 1) * (2 * MAX_VAR_RADIUS + 1)];
-  int n = (2 * r + 1) * (2 * r + 1);
-  for (int y = 0; y < s->g.height; y++)
-    for (int x = 0; x < s->g.width; x++) {
-      int k = 0;
-      for (int j = -r; j <= r; j++) {
-        const float *row = src + pidx(s, x, y + j);
-        for (int i = -r; i <= r; i++) { /* insertion sort, n <= 49 */
-          float v = row[i];
-          int at = k++;
-          for (; at > 0 && win[at - 1] > v; at--) win[at] = win[at - 1];
-          win[at] = v;
-        }
-      }
-      dst[pidx(s, x, y)] = win[n / 2];
+  int k = 0;
+  for (int j = -r; j <= r; j++) {
+    const float *row = src + pidx(s, x, y + j);
+    for (int i = -r; i <= r; i++) { /* insertion sort, at most 49 values */
+      float v = row[i];
+      int at = k++;
+      for (; at > 0 && win[at - 1] > v; at--) win[at] = win[at - 1];
+      win[at] = v;
     }
-  cv__nlm_pad(&s->g, dst);
+  }
+  return win[k / 2];
 }
 
-/* The scales of the colour distance, from the raw demodulated variance
- * (tmp[T_F0 + c]) and its median (tmp[T_FV0 + c]).
+typedef struct scale_ctx {
+  nlm_state *s;
+  float *const *tmp;
+} scale_ctx;
+
+/* The per-pixel scales of the colour and feature distances, rows [y0, y1).
  *
- * The patch term compares sums over the patch: sum (u_p - u_q)^2 against
- * twice the patch's summed variance, so a converged (zero-variance) pixel
- * inside the patch, such as a sky background between small objects, adds
- * its small difference instead of vetoing the match. The variance is the
- * median's, so a firefly's variance does not make its neighbours accept it
- * (they would bleed), except the pixel's own excess over the median, so a
- * firefly itself accepts its neighbours and is smoothed away (METHOD.md 8.7:
- * the prefilter also steadies the noisy per-pixel estimate).
+ * Colour, from the raw demodulated variance summed over channels
+ * (tmp[T_RED]). The patch term compares sums over the patch: sum
+ * (u_p - u_q)^2 against twice the patch's summed variance (the expected sum
+ * for equal means), in units of k^2. As a ratio of sums rather than a sum of
+ * ratios, a converged (zero-variance) pixel inside the patch, such as the
+ * sky between small objects, adds its small difference instead of vetoing
+ * the match; and the summed variance steadies the noisy per-pixel estimates
+ * (METHOD.md 8.7). The centre term compares the pixel itself against its
+ * own variance, with a looser k_center: it rejects what the patch sum would
+ * let through because the patch's variance is large, a dark pixel's
+ * neighbour on a bright, noisy emitter. Its variance is the larger of the
+ * pixel's own and the median of its neighbourhood, so a pixel whose few
+ * samples happened to agree (zero variance by chance) is not frozen, and a
+ * firefly keeps its own variance and so accepts its neighbours. With zero
+ * variance both terms are differences over a tiny epsilon: the identity.
  *
- * The centre term compares the pixel itself against its own variance with a
- * looser k_center: it rejects what the patch sum alone would let through, a
- * dark pixel's neighbour on a bright, noisy emitter. With zero variance both
- * terms are differences over a tiny epsilon: the identity. */
-static void color_scales(nlm_state *s, float *const *tmp) {
-  const int P = s->prm.patch, w = s->g.width, h = s->g.height;
-  const double k2 = 2.0 * s->prm.k * s->prm.k, kc2 = 2.0 * s->prm.k_center * s->prm.k_center;
-  float *msum = tmp[T_RED]; /* median summed over channels */
-  int pv = (s->prm.xmode & 1) ? T_F0 : T_FV0;
-  for (size_t i = 0; i < s->plane_size; i++)
-    msum[i] = clamp_var((double)tmp[pv][i] + tmp[pv + 1][i] + tmp[pv + 2][i]);
-  for (int y = 0; y < h; y++)
+ * Features: albedo and normal distances in units of sigma^2 plus their
+ * remaining variance; depth in units of what a slanted surface changes by
+ * over the offset (the local gradient) plus a relative tolerance. */
+static void scale_rows(void *ctx, int y0, int y1) {
+  const scale_ctx *e = ctx;
+  nlm_state *s = e->s;
+  float *const *tmp = e->tmp;
+  const nlm_params *p = &s->prm;
+  const int P = p->patch, w = s->g.width;
+  const double k2 = 2.0 * p->k * p->k, kc2 = 2.0 * p->k_center * p->k_center;
+  const double sa2 = p->sigma_albedo * p->sigma_albedo, sn2 = p->sigma_normal * p->sigma_normal,
+               sz2 = p->sigma_depth * p->sigma_depth, tol2 = p->depth_tol * p->depth_tol;
+  const float *vsum = tmp[T_RED], *z = s->pl[P_Z];
+  const size_t pw = (size_t)s->g.pw;
+  for (int y = y0; y < y1; y++)
     for (int x = 0; x < w; x++) {
       size_t q = pidx(s, x, y);
-      double box = 0, own = 0, excess = 0;
+      double vp = 0;
       for (int j = -P; j <= P; j++) {
-        const float *row = msum + pidx(s, x, y + j);
-        for (int i = -P; i <= P; i++) box += row[i];
+        const float *row = vsum + pidx(s, x, y + j);
+        for (int i = -P; i <= P; i++) vp += row[i];
       }
-      for (int c = 0; c < 3; c++) {
-        double raw = tmp[T_F0 + c][q], med = tmp[T_FV0 + c][q];
-        own += raw > med ? raw : med;
-        excess += raw > med && !(s->prm.xmode & 1) ? raw - med : 0;
-      }
-      double vp = box + excess;
+      double raw = vsum[q], med = median_at(s, vsum, x, y, p->var_radius), own = raw > med ? raw : med;
       /* Scales stay above FLT_MIN, so an infinite distance times a scale
        * is never 0 * inf. */
       double rp = 1.0 / (COLOR_EPS + k2 * vp), r0 = 1.0 / (COLOR_EPS + kc2 * own);
-      rp = rp < 1e-37 ? 1e-37 : rp;
-      r0 = r0 < 1e-37 ? 1e-37 : r0;
-      s->pl[P_CR][q] = to_float(rp);
-      s->pl[P_CA][q] = to_float(2.0 * vp * rp);
-      s->pl[P_CR0][q] = to_float(r0);
-      s->pl[P_CA0][q] = to_float(2.0 * own * r0);
+      s->pl[P_CR][q] = (float)(rp < 1e-37 ? 1e-37 : rp);
+      s->pl[P_CR0][q] = (float)(r0 < 1e-37 ? 1e-37 : r0);
+
+      s->pl[P_RA][q] = to_float(1.0 / (sa2 + tmp[T_VA][q]));
+      s->pl[P_RN][q] = to_float(1.0 / (sn2 + tmp[T_VN][q]));
+      /* The smaller one-sided difference per axis, so a silhouette does
+       * not count as a gradient. */
+      double zc = z[q];
+      double gx0 = zc - z[q - 1], gx1 = z[q + 1] - zc;
+      double gy0 = zc - z[q - pw], gy1 = z[q + pw] - zc;
+      double gx = fabs(gx0) < fabs(gx1) ? gx0 : gx1, gy = fabs(gy0) < fabs(gy1) ? gy0 : gy1;
+      /* Bounded so that cz + |offset|^2 gz stays finite: an infinite depth
+       * difference over it is then infinite, never inf / inf. */
+      double cz = sz2 * tol2 * zc * zc + tmp[T_VZ][q], gz = sz2 * (gx * gx + gy * gy);
+      s->pl[P_CZ][q] = (float)(cz < 1e-30 ? 1e-30 : cz > 1e30 ? 1e30 : cz);
+      s->pl[P_GZ][q] = (float)(gz > 1e30 ? 1e30 : gz);
     }
 }
 
 /* Raw features and their per-channel variances into the scratch planes;
- * then the features the filter uses, prefiltered where they are noisy, and
- * their remaining variances. */
+ * then the features the filter uses (P_A0..P_Z), prefiltered where they are
+ * noisy, and their remaining variances (T_VA..T_VZ). */
 static int prepare_features(nlm_state *s, const cv_denoise_guides *gd, float *const *tmp, int threads) {
   const int w = s->g.width, h = s->g.height;
   const float *src[3] = {gd->albedo, gd->normal, gd->depth};
@@ -284,10 +314,20 @@ static int prepare_features(nlm_state *s, const cv_denoise_guides *gd, float *co
       cv__nlm_pad(&s->g, pf);
       cv__nlm_pad(&s->g, pv);
     }
+  /* The remaining variance is V sum w^2 / (sum w)^2, summed per feature;
+   * the sums first, as the prefilter overwrites the variance planes. */
+  for (int f = 0; f < 3; f++) {
+    float *dst = tmp[T_VA + f];
+    for (size_t i = 0; i < s->plane_size; i++) {
+      double v = 0;
+      for (int c = 0; c < count[f]; c++) v += tmp[T_FV0 + first[f] + c][i];
+      dst[i] = clamp_var(v);
+    }
+  }
   /* Only channels with a variance take part: one without would veto every
    * neighbour that differs in it. */
-  const float *val[7], *var[7];
-  float *out[7];
+  const float *val[7];
+  float *var[7], *out[7];
   int nch = 0;
   for (int f = 0; f < 3; f++)
     for (int c = 0; c < count[f]; c++) {
@@ -300,41 +340,34 @@ static int prepare_features(nlm_state *s, const cv_denoise_guides *gd, float *co
         memcpy(dst, tmp[T_F0 + first[f] + c], sizeof(float) * s->plane_size);
       }
     }
+  if (nch == 0) return CV_OK;
   float *red = tmp[T_RED];
-  if (nch > 0) {
-    int rc = cv__nlm_prefilter(&s->g, nch, val, var, out, red, s->prm.feature_radius, s->prm.feature_patch,
-                               s->prm.feature_k, threads);
-    if (rc) return rc;
-  } else {
-    for (size_t i = 0; i < s->plane_size; i++) red[i] = 1.0f;
-  }
-  /* Remaining variance ~ V * sum w^2 / (sum w)^2, summed per feature. */
-  for (int f = 0; f < 3; f++) {
-    float *dst = s->pl[P_VA + f];
-    for (size_t i = 0; i < s->plane_size; i++) {
-      double v = 0;
-      for (int c = 0; c < count[f]; c++) v += tmp[T_FV0 + first[f] + c][i];
-      dst[i] = clamp_var(v * red[i]);
-    }
-  }
+  int rc = cv__nlm_prefilter(&s->g, nch, val, var, out, red, s->prm.feature_radius, s->prm.feature_patch,
+                             s->prm.feature_k, threads);
+  if (rc) return rc;
+  for (int f = 0; f < 3; f++)
+    for (size_t i = 0; i < s->plane_size; i++) tmp[T_VA + f][i] *= red[i];
   return CV_OK;
 }
 
 static int commit(void *state, const cv_denoise_guides *gd, int threads, cv_error *err) {
   nlm_state *s = state;
   const nlm_params *p = &s->prm;
-  release_planes(s);
   int border = p->radius + p->patch;
   if (border < p->feature_radius + p->feature_patch) border = p->feature_radius + p->feature_patch;
   if (border < p->var_radius) border = p->var_radius;
   if (border < 1) border = 1;
   cv__nlm_geom g = {gd->width, gd->height, border, gd->width + 2 * border, gd->height + 2 * border};
-  s->g = g;
-  s->plane_size = (size_t)g.pw * (size_t)g.ph;
-  if (s->plane_size > SIZE_MAX / sizeof(float) / (NUM_PLANES + NUM_TEMP))
+  size_t plane_size = (size_t)g.pw * (size_t)g.ph;
+  if (plane_size > SIZE_MAX / sizeof(float) / (NUM_PLANES + NUM_TEMP_OWN))
     return cv_error_set(err, CV_ENOMEM, NULL, 0, "nlm: image too large");
-  s->buf = malloc(s->plane_size * sizeof(float) * NUM_PLANES);
-  float *tbuf = malloc(s->plane_size * sizeof(float) * NUM_TEMP);
+  /* The planes are kept from the last commit of the same geometry: a
+   * render re-commits every pass, and fresh pages cost more than the work. */
+  if (s->buf && (plane_size != s->plane_size || memcmp(&g, &s->g, sizeof g) != 0)) release_planes(s);
+  s->g = g;
+  s->plane_size = plane_size;
+  if (!s->buf) s->buf = malloc(s->plane_size * sizeof(float) * NUM_PLANES);
+  float *tbuf = malloc(s->plane_size * sizeof(float) * NUM_TEMP_OWN);
   if (!s->buf || !tbuf) {
     free(tbuf);
     release_planes(s);
@@ -342,7 +375,8 @@ static int commit(void *state, const cv_denoise_guides *gd, int threads, cv_erro
   }
   for (int i = 0; i < NUM_PLANES; i++) s->pl[i] = s->buf + (size_t)i * s->plane_size;
   float *tmp[NUM_TEMP];
-  for (int i = 0; i < NUM_TEMP; i++) tmp[i] = tbuf + (size_t)i * s->plane_size;
+  for (int i = 0; i < NUM_TEMP; i++)
+    tmp[i] = i < NUM_TEMP_IN_MAIN ? s->pl[temp_in_main[i]] : tbuf + (size_t)(i - NUM_TEMP_IN_MAIN) * s->plane_size;
 
   int rc = prepare_features(s, gd, tmp, threads);
   if (rc) {
@@ -352,48 +386,31 @@ static int commit(void *state, const cv_denoise_guides *gd, int threads, cv_erro
   }
 
   const float aeps = (float)p->albedo_eps;
-  const double sa2 = p->sigma_albedo * p->sigma_albedo, sn2 = p->sigma_normal * p->sigma_normal,
-               sz2 = p->sigma_depth * p->sigma_depth, tol2 = p->depth_tol * p->depth_tol;
   const int w = g.width, h = g.height;
-  /* Demodulation by the (prefiltered) albedo; the raw demodulated variance
-   * (scratch T_F0..) and its median (T_FV0..) give the colour distance's
-   * scales. */
+  /* Demodulation by the (prefiltered) albedo, and the raw demodulated
+   * variance summed over channels (T_RED). */
   for (int y = 0; y < h; y++)
     for (int x = 0; x < w; x++) {
       size_t i = (size_t)y * (size_t)w + (size_t)x, q = pidx(s, x, y);
+      double sum = 0;
       for (int c = 0; c < 3; c++) {
-        float a = (s->prm.xmode & 2) ? tmp[T_F0 + c][q] : s->pl[P_A0 + c][q];
-        float m = (a < 0 ? 0 : a > 1 ? 1 : a) + aeps + (float)(s->prm.demod_noise * sqrt(s->pl[P_VA][q] / 3.0));
+        float a = s->pl[P_A0 + c][q];
+        float m = (a < 0 ? 0 : a > 1 ? 1 : a) + aeps;
         s->pl[P_M0 + c][q] = m;
-        tmp[T_F0 + c][q] = clamp_var((double)gd->variance[3 * i + c] / ((double)m * m));
+        sum += (double)gd->variance[3 * i + c] / ((double)m * m);
       }
+      tmp[T_RED][q] = clamp_var(sum);
     }
-  for (int c = 0; c < 3; c++) {
-    cv__nlm_pad(&s->g, s->pl[P_M0 + c]);
-    cv__nlm_pad(&s->g, tmp[T_F0 + c]);
-    median_plane(s, tmp[T_F0 + c], tmp[T_FV0 + c], p->var_radius);
-  }
-  color_scales(s, tmp);
+  for (int c = 0; c < 3; c++) cv__nlm_pad(&s->g, s->pl[P_M0 + c]);
+  cv__nlm_pad(&s->g, tmp[T_RED]);
+  scale_ctx sc = {s, tmp};
+  rc = cv__parallel_rows(h, threads, scale_rows, &sc);
   free(tbuf);
-  /* Per-pixel normalisers of the feature distances. */
-  const float *z = s->pl[P_Z];
-  for (int y = 0; y < h; y++)
-    for (int x = 0; x < w; x++) {
-      size_t q = pidx(s, x, y);
-      s->pl[P_RA][q] = to_float(1.0 / (sa2 + s->pl[P_VA][q]));
-      s->pl[P_RN][q] = to_float(1.0 / (sn2 + s->pl[P_VN][q]));
-      /* Depth may change along a slanted surface by about the gradient per
-       * pixel: the smaller one-sided difference per axis, so a silhouette
-       * does not count as a gradient. */
-      double zc = z[q];
-      double gx0 = zc - z[q - 1], gx1 = z[q + 1] - zc;
-      double gy0 = zc - z[q - (size_t)g.pw], gy1 = z[q + (size_t)g.pw] - zc;
-      double gx = fabs(gx0) < fabs(gx1) ? gx0 : gx1, gy = fabs(gy0) < fabs(gy1) ? gy0 : gy1;
-      double cz = sz2 * tol2 * zc * zc + s->pl[P_VZ][q];
-      s->pl[P_CZ][q] = to_float(cz < 1e-30 ? 1e-30 : cz);
-      s->pl[P_GZ][q] = to_float(sz2 * (gx * gx + gy * gy));
-    }
-  int planes[] = {P_RA, P_RN, P_CZ, P_GZ};
+  if (rc) {
+    release_planes(s);
+    return cv_error_set(err, rc, NULL, 0, "nlm: cannot start threads");
+  }
+  int planes[] = {P_CR, P_CR0, P_RA, P_RN, P_CZ, P_GZ};
   for (size_t i = 0; i < sizeof planes / sizeof planes[0]; i++) cv__nlm_pad(&s->g, s->pl[planes[i]]);
   return CV_OK;
 }
@@ -404,7 +421,10 @@ typedef struct exec_ctx {
   int tiles_x, tiles_y;
 } exec_ctx;
 
-static void filter_tile(const exec_ctx *e, int tile) {
+/* One tile: for every window offset, the squared colour differences over
+ * the tile plus the patch margin, their separable patch sums, the weights
+ * and the double accumulators, all in stack buffers (about 90 KB). */
+CV__NLM_CLONES static void filter_tile(const exec_ctx *e, int tile) {
   const nlm_state *s = e->s;
   const int R = s->prm.radius, P = s->prm.patch, W = s->g.width, H = s->g.height;
   const int tx0 = (tile % e->tiles_x) * TILE_W, ty0 = (tile / e->tiles_x) * TILE_H;
@@ -420,7 +440,11 @@ static void filter_tile(const exec_ctx *e, int tile) {
   memset(acc_u, 0, sizeof acc_u);
 
   const float *U0 = s->pl[P_U0], *U1 = s->pl[P_U1], *U2 = s->pl[P_U2];
-  const float *CR = s->pl[P_CR], *CA = s->pl[P_CA], *CR0 = s->pl[P_CR0], *CA0 = s->pl[P_CA0];
+  const float *CR = s->pl[P_CR], *CR0 = s->pl[P_CR0];
+  /* C = (S - 2V) / (eps + 2 k^2 V) = r (S + 2 eps / 2k^2) - 1 / k^2 with
+   * r = 1 / (eps + 2 k^2 V): the subtracted expectation needs no plane. */
+  const float k2 = (float)(2.0 * s->prm.k * s->prm.k), kc2 = (float)(2.0 * s->prm.k_center * s->prm.k_center);
+  const float e1 = 2.0f * COLOR_EPS / k2, e0 = 2.0f * COLOR_EPS / kc2, ck = 2.0f / k2 + 2.0f / kc2;
   const float *A0 = s->pl[P_A0], *A1 = s->pl[P_A1], *A2 = s->pl[P_A2];
   const float *N0 = s->pl[P_N0], *N1 = s->pl[P_N1], *N2 = s->pl[P_N2];
   const float *Z = s->pl[P_Z];
@@ -428,8 +452,6 @@ static void filter_tile(const exec_ctx *e, int tile) {
 
   for (int dy = -R; dy <= R; dy++)
     for (int dx = -R; dx <= R; dx++) {
-      int ring = abs(dx) > abs(dy) ? abs(dx) : abs(dy);
-      if (s->prm.sparse && ring > s->prm.sparse && ((dx + dy) & 1)) continue;
       const ptrdiff_t qo = dy * pw + dx;
       const float o2 = (float)(dx * dx + dy * dy);
       /* Per-pixel colour distance over the tile plus the patch margin. */
@@ -474,9 +496,9 @@ static void filter_tile(const exec_ctx *e, int tile) {
         for (int j = 1; j < pn; j++)
           for (int x = 0; x < n; x++) csum[x] += hs[x + j * TILE_W];
         const float *restrict dc = dist + (ty + P) * EXT_W + P + i0;
-        const float *restrict cr = CR + b, *restrict ca = CA + b, *restrict cr0 = CR0 + b, *restrict ca0 = CA0 + b;
+        const float *restrict cr = CR + b, *restrict cr0 = CR0 + b;
         for (int x = 0; x < n; x++) {
-          float C = (csum[x] * cr[x] - ca[x]) + (dc[x] * cr0[x] - ca0[x]);
+          float C = (csum[x] + e1) * cr[x] + (dc[x] + e0) * cr0[x] - ck;
           float t0 = ap0[x] - aq0[x], t1 = ap1[x] - aq1[x], t2 = ap2[x] - aq2[x];
           float fa = (t0 * t0 + t1 * t1 + t2 * t2) * ra[x];
           t0 = np0[x] - nq0[x];
@@ -494,7 +516,7 @@ static void filter_tile(const exec_ctx *e, int tile) {
         }
       }
     }
-  /* The centre's own weight is >= 1/sqrt(2), so acc_w > 0. */
+  /* The centre's own weight is >= exp(-1/2) (C <= 0, F = 0), so acc_w > 0. */
   const float *M0 = s->pl[P_M0], *M1 = s->pl[P_M1], *M2 = s->pl[P_M2];
   for (int ty = 0; ty < th; ty++)
     for (int tx = 0; tx < tw; tx++) {

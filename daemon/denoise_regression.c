@@ -8,35 +8,42 @@
  * (feature_prefilter_regression.c); per-pixel weights w = 1 / (1 + vweight *
  * v~ / mean(v~)) from the demodulated colour variance v~ (fireflies and dark
  * texels count less); and for every (2r+1)^2 window k the weighted feature
- * mean and the inverse Cholesky factor of Sigma_k + Ridge_k, in double.
+ * mean, its mean noise, and the inverse Cholesky factor of Sigma_k + Ridge_k
+ * (the ridge: an absolute floor, so near-constant features are ignored
+ * rather than fitted to the noise), all in double.
  *
- * Execute: box sums of w y~ and w y~ f give each window's fit
- *   a_k = (Sigma_k + Ridge_k)^-1 cov_k(f, y~),  b_k = mean_k(y~) - a_k . mean_k(f);
- * every pixel averages the fits of the windows that hold it (the guided
- * filter's second box pass) and multiplies back the prefiltered albedo:
- * R = (mean_k(b_k) + mean_k(a_k) . f) (albedo + eps). R is exactly linear in
- * the colour.
+ * Execute: box sums of w y~, w y~ f and w y~^2 give each window's fit
+ *   a_k = (Sigma_k + Ridge_k)^-1 cov_k(f, y~),  b_k = mean_k(y~) - a_k . mean_k(f)
+ * and its residual variance; every pixel averages the fits of the windows
+ * that hold it (the guided filter's second box pass), each weighted by
+ * g_k = noise_k / (noise_k + fit_weight P(residual_k - noise_k)) so windows
+ * the linear model does not fit lend less, and multiplies back the
+ * prefiltered albedo: R = sum_k g_k (b_k + a_k . f) / sum_k g_k (albedo + eps).
+ * With fit_weight = 0, R is exactly linear in the colour.
  *
  * Backing off: a filter whose weights depend on the guides alone cannot tell
  * 16 samples from 4096 (scaling the variance scales nothing it could compare
- * it with), so the output out = y + t (R - y) reads the residual r = R - y:
- *   t = vbar / (vbar + backoff (alpha N mean(r)^2 + beta P(mean(r^2) - vbar)))
- * over a (2 blend_radius + 1)^2 = N window, vbar the committed mean variance,
- * P a smooth positive part. Both bias terms are smooth in y (no thresholds,
- * no min/max of colour values), so D is differentiable everywhere, and
- * t = 0 exactly where the variance is zero: a noise-free input comes back
- * unchanged. backoff = 0 gives the linear filter R.
+ * it with), so the output out = y + t (R - y) reads the residual r = R - y
+ * over the (2 blend_radius + 1)^2 = N window:
+ *   t = vt / (vt + backoff (alpha N mean(r)^2 + beta P(mean(r^2) - margin vbar)))
+ * vbar the box mean of the variance, vt the geometric mean of the pixel's
+ * own variance and its mean over feature-similar pixels (from the
+ * prefilter), P a smooth positive part. Every colour-dependent step is
+ * smooth (no thresholds, no min/max of colour values), so D is
+ * differentiable everywhere; t = 0 exactly where the variance is zero, so a
+ * noise-free input comes back unchanged. backoff = 0 gives R alone.
  *
  * Numerics: box sums in double through box_filter_regression.c (exact
  * restarts every few rows and columns, bit-identical on any thread count);
  * features centred on their image means before products are formed; the
- * coefficients are stored in float (their rounding is fixed per pixel, so
- * D stays linear). Memory: about 106 floats per pixel (window inverses 55,
- * coefficients 30, features 9, the rest per-pixel scalars), kept between
- * commits of the same size. */
+ * window records and coefficients are stored in float (a fixed rounding per
+ * pixel). Memory: 112 floats per pixel (window records 56, coefficients 31,
+ * features 9, the rest per-pixel scalars), kept between commits of one size;
+ * the commit's scratch planes live in the coefficient buffer. */
 #include "denoise_regression.h"
 #include "denoise_impl.h"
 
+#include <float.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
@@ -45,6 +52,9 @@
 #define MAX_FEATURES 9
 #define MAX_RADIUS 32
 #define SYM(k) ((k) * ((k) + 1) / 2)
+/* Box channels of the two execute passes. */
+#define NC1(nf) (3 * ((nf) + 1) + 3)
+#define NC2(nf) (1 + 3 * ((nf) + 1))
 
 enum { F_ALBEDO = 0, F_NORMAL = 3, F_DEPTH = 6, F_X = 7, F_Y = 8, NF_GUIDE = 7 };
 
@@ -58,13 +68,19 @@ typedef struct params {
   double vweight;     /* 0: equal sample weights */
   int prefilter;      /* feature prefilter radius, 0 = off */
   double prefilter_k; /* prefilter distance scale */
+  double fit_weight;  /* 0: every window counts equally in the second pass */
   double backoff;     /* 0: no back-off, the linear filter */
   int blend_radius;   /* window of the back-off residual statistics */
   double bias_mean;   /* alpha: weight of the squared mean residual */
   double bias_square; /* beta: weight of the excess mean squared residual */
+  double margin;      /* mean(r^2) counts as bias only above margin * vbar */
   double softness;    /* width of P in units of vbar */
+  double vown;        /* blend variance: vsim^(1 - vown) (v + vown_floor vsim)^vown */
+  double vown_floor;
 } params;
 
+/* Defaults, measured on the shared scenes at 16 and 256 spp (the report of
+ * the change that added this file lists the figures). */
 static const params default_params = {
     .radius = 5,
     .use_xy = 1,
@@ -73,26 +89,32 @@ static const params default_params = {
     .xy_ridge = 0.1,
     .albedo_eps = 0.01,
     .vweight = 1.0,
-    .prefilter = 5,
+    .prefilter = 3,
     .prefilter_k = 2.0,
+    .fit_weight = 10.0,
     .backoff = 1.0,
     .blend_radius = 1,
     .bias_mean = 0.05,
-    .bias_square = 0.3,
+    .bias_square = 2.0,
+    .margin = 2.0,
     .softness = 0.1,
+    .vown = 0.5,
+    .vown_floor = 0.1,
 };
 
 typedef struct regression {
   params p;
   int width, height, nf; /* nf: 9 with screen position, else 7 */
   int committed;
-  size_t win_stride; /* floats per window record: 1/sum(w), mean f (nf), L^-1 (SYM(nf)) */
+  size_t win_stride; /* floats per window record: 1/sum(w), noise, mean f (nf), L^-1 (SYM(nf)) */
   float *feat;       /* nf per pixel, centred */
-  float *wmod;       /* 3 per pixel: w / (raw albedo + eps) */
+  float *wdemod;     /* 3 per pixel: 1 / (raw albedo + eps) */
+  float *wt;         /* per pixel: sample weight w */
   float *mod;        /* 3 per pixel: prefiltered albedo + eps */
   float *win;        /* win_stride per pixel (the window centred there) */
   float *vbar;       /* 3 per pixel: mean colour variance over the blend window */
-  float *coef;       /* execute scratch: 3 (nf + 1) per pixel */
+  float *vown;       /* 3 per pixel: the variance the back-off trusts (see use_variance) */
+  float *coef;       /* execute scratch: 1 + 3 (nf + 1) per pixel */
   float *fit;        /* execute scratch: 3 per pixel, R */
 } regression;
 
@@ -106,13 +128,15 @@ static void *create(void) {
 
 static void release_buffers(regression *s) {
   free(s->feat);
-  free(s->wmod);
+  free(s->wdemod);
+  free(s->wt);
   free(s->mod);
   free(s->win);
   free(s->vbar);
+  free(s->vown);
   free(s->coef);
   free(s->fit);
-  s->feat = s->wmod = s->mod = s->win = s->vbar = s->coef = s->fit = NULL;
+  s->feat = s->wdemod = s->wt = s->mod = s->win = s->vbar = s->vown = s->coef = s->fit = NULL;
   s->committed = 0;
   s->width = s->height = 0;
 }
@@ -146,6 +170,10 @@ static int set_param(void *state, const char *name, double v, cv_error *err) {
       {"bias_mean", 0, 1e6, 0, &s->p.bias_mean},
       {"bias_square", 0, 1e6, 0, &s->p.bias_square},
       {"softness", 1e-3, 1e3, 0, &s->p.softness},
+      {"vown", 0, 1, 0, &s->p.vown},
+      {"vown_floor", 0, 1e3, 0, &s->p.vown_floor},
+      {"margin", 0, 1e3, 0, &s->p.margin},
+      {"fit_weight", 0, 1e6, 0, &s->p.fit_weight},
   };
   for (size_t i = 0; i < sizeof table / sizeof table[0]; i++) {
     if (strcmp(name, table[i].name) != 0) continue;
@@ -163,39 +191,58 @@ static int set_param(void *state, const char *name, double v, cv_error *err) {
   return cv_error_set(err, CV_EINVAL, NULL, 0,
                       "regression denoiser: unknown parameter '%s' (have: radius, xy, ridge, rel_ridge, "
                       "xy_ridge, albedo_eps, vweight, prefilter, prefilter_k, backoff, blend_radius, "
-                      "bias_mean, bias_square, softness)",
+                      "fit_weight, bias_mean, bias_square, margin, softness, vown, vown_floor)",
                       name);
 }
 
 /* ---- small dense algebra ---- */
 
-/* For the SPD matrix a (n x n, row-major) finds L^-1, L the lower Cholesky
- * factor (a = L L^T, so a^-1 = L^-T L^-1), packed by rows into li
- * (SYM(n) floats). Returns 0, or -1 if a pivot is not positive. */
-static int cholesky_inverse_factor(const double *a, int n, float *li_out) {
-  double l[MAX_FEATURES][MAX_FEATURES], li[MAX_FEATURES][MAX_FEATURES];
+/* For LANES SPD matrices a[i][j][lane] (n x n) finds L^-1, L the lower
+ * Cholesky factor (a = L L^T, so a^-1 = L^-T L^-1), packed by rows into
+ * li[lane] (SYM(n) floats each). The lanes are independent factorisations
+ * side by side: one alone is a chain of dependent square roots and
+ * divisions, several interleave. ok[lane] = 0 where a pivot is not positive. */
+#define LANES 4
+static inline void cholesky_inverse_factor(double a[MAX_FEATURES][MAX_FEATURES][LANES], int n,
+                                           float *li_out[LANES], int ok[LANES]) {
+  double l[MAX_FEATURES][MAX_FEATURES][LANES], li[MAX_FEATURES][MAX_FEATURES][LANES];
+  for (int q = 0; q < LANES; q++) ok[q] = 1;
   for (int j = 0; j < n; j++) {
-    double d = a[j * n + j];
-    for (int k = 0; k < j; k++) d -= l[j][k] * l[j][k];
-    if (!(d > 0.0)) return -1;
-    double ljj = sqrt(d), inv = 1.0 / ljj;
-    l[j][j] = ljj;
-    li[j][j] = inv;
+    double d[LANES], inv[LANES];
+    for (int q = 0; q < LANES; q++) d[q] = a[j][j][q];
+    for (int k = 0; k < j; k++)
+      for (int q = 0; q < LANES; q++) d[q] -= l[j][k][q] * l[j][k][q];
+    for (int q = 0; q < LANES; q++) {
+      if (!(d[q] > 0.0)) {
+        ok[q] = 0;
+        d[q] = 1.0; /* keeps the lane finite; its result is discarded */
+      }
+      double ljj = sqrt(d[q]);
+      inv[q] = 1.0 / ljj;
+      l[j][j][q] = ljj;
+      li[j][j][q] = inv[q];
+    }
     for (int i = j + 1; i < n; i++) {
-      double s = a[i * n + j];
-      for (int k = 0; k < j; k++) s -= l[i][k] * l[j][k];
-      l[i][j] = s * inv;
+      double t[LANES];
+      for (int q = 0; q < LANES; q++) t[q] = a[i][j][q];
+      for (int k = 0; k < j; k++)
+        for (int q = 0; q < LANES; q++) t[q] -= l[i][k][q] * l[j][k][q];
+      for (int q = 0; q < LANES; q++) l[i][j][q] = t[q] * inv[q];
     }
   }
   for (int j = 0; j < n; j++)
     for (int i = j + 1; i < n; i++) {
-      double s = 0.0;
-      for (int k = j; k < i; k++) s -= l[i][k] * li[k][j];
-      li[i][j] = s * li[i][i];
+      double t[LANES] = {0};
+      for (int k = j; k < i; k++)
+        for (int q = 0; q < LANES; q++) t[q] -= l[i][k][q] * li[k][j][q];
+      for (int q = 0; q < LANES; q++) li[i][j][q] = t[q] * li[i][i][q];
     }
-  for (int i = 0; i < n; i++)
-    for (int j = 0; j <= i; j++) *li_out++ = (float)li[i][j];
-  return 0;
+  for (int q = 0; q < LANES; q++) {
+    if (!li_out[q]) continue;
+    float *o = li_out[q];
+    for (int i = 0; i < n; i++)
+      for (int j = 0; j <= i; j++) *o++ = (float)li[i][j][q];
+  }
 }
 
 /* ---- commit ---- */
@@ -210,8 +257,9 @@ typedef struct commit_ctx {
   float *raw;                /* NF_GUIDE planes: raw features */
   float *gvar;               /* 3 planes: summed variance of albedo, normal, log depth */
   float *filt;               /* NF_GUIDE planes: prefiltered features */
-  double *vt;                /* per pixel: demodulated variance, then v~ / local mean */
-  double *wt;                /* per pixel: sample weight */
+  float *vcol;               /* 3 planes: colour variance */
+  float *vsim;               /* 3 planes: colour variance averaged over feature-similar pixels */
+  float *vt;                 /* per pixel: demodulated variance */
   int nch;                   /* channels of the moment pass */
 } commit_ctx;
 
@@ -249,6 +297,7 @@ static void fill_raw(void *arg, int y0, int y1) {
       c->gvar[0 * n + i] = (float)va;
       c->gvar[1 * n + i] = (float)vn;
       c->gvar[2 * n + i] = (float)vz;
+      for (int k = 0; k < 3; k++) c->vcol[k * n + i] = g->variance[i * 3 + k];
     }
   }
 }
@@ -276,17 +325,18 @@ static void fill_pixels(void *arg, int y0, int y1) {
         double m = fmax(g->albedo[i * 3 + k], 0.0) + s->p.albedo_eps;
         double mh = fmax(c->filt[(F_ALBEDO + k) * n + i], 0.0) + s->p.albedo_eps;
         s->mod[i * 3 + k] = (float)mh;
-        s->wmod[i * 3 + k] = (float)(1.0 / m);
+        s->wdemod[i * 3 + k] = (float)(1.0 / m);
         vt += g->variance[i * 3 + k] / (m * m);
       }
-      c->vt[i] = vt / 3.0;
+      c->vt[i] = (float)(vt / 3.0);
     }
 }
 
 /* Box pass A: local mean of the demodulated variance. */
 static void gen_vt(void *arg, int y, double *row) {
   commit_ctx *c = arg;
-  memcpy(row, c->vt + (size_t)y * c->g->width, sizeof(double) * (size_t)c->g->width);
+  const float *v = c->vt + (size_t)y * c->g->width;
+  for (int x = 0; x < c->g->width; x++) row[x] = v[x];
 }
 
 static void use_vt(void *arg, int y, const double *sums) {
@@ -298,20 +348,21 @@ static void use_vt(void *arg, int y, const double *sums) {
     double local = sums[x] / cv__rbox_count(x, y, w, h, s->p.radius);
     /* In (0, 1]; uniform where the whole window is noise-free. */
     double ratio = local > 0.0 ? c->vt[i] / local : 0.0;
-    c->wt[i] = 1.0 / (1.0 + s->p.vweight * ratio);
+    s->wt[i] = (float)(1.0 / (1.0 + s->p.vweight * ratio));
   }
 }
 
-/* Box pass B: weighted feature moments: w, w f (nf), w f f^T (SYM(nf)). */
+/* Box pass B: weighted feature moments: w, w v~, w f (nf), w f f^T (SYM(nf)). */
 static void gen_moments(void *arg, int y, double *row) {
   commit_ctx *c = arg;
   regression *s = c->s;
   int w = c->g->width, nf = s->nf, nch = c->nch;
   for (int x = 0; x < w; x++) {
     size_t i = (size_t)y * w + x;
-    double *o = row + (size_t)x * nch, wt = c->wt[i], f[MAX_FEATURES];
+    double *o = row + (size_t)x * nch, wt = s->wt[i], f[MAX_FEATURES];
     for (int k = 0; k < nf; k++) f[k] = s->feat[i * nf + k];
     *o++ = wt;
+    *o++ = wt * c->vt[i];
     for (int k = 0; k < nf; k++) *o++ = wt * f[k];
     for (int k = 0; k < nf; k++) {
       double wf = wt * f[k];
@@ -324,31 +375,45 @@ static void use_moments(void *arg, int y, const double *sums) {
   commit_ctx *c = arg;
   regression *s = c->s;
   int w = c->g->width, nf = s->nf, nch = c->nch;
-  for (int x = 0; x < w; x++) {
-    const double *sm = sums + (size_t)x * nch;
-    float *rec = s->win + ((size_t)y * w + x) * s->win_stride;
-    double mean[MAX_FEATURES], a[MAX_FEATURES * MAX_FEATURES];
-    double inv = 1.0 / sm[0]; /* > 0: every weight is in (0, 1] */
-    for (int k = 0; k < nf; k++) mean[k] = sm[1 + k] * inv;
-    const double *pp = sm + 1 + nf;
-    for (int k = 0; k < nf; k++)
-      for (int l = k; l < nf; l++) {
-        double cov = *pp++ * inv - mean[k] * mean[l];
-        a[k * nf + l] = a[l * nf + k] = cov;
+  for (int x0 = 0; x0 < w; x0 += LANES) {
+    double a[MAX_FEATURES][MAX_FEATURES][LANES];
+    float *li[LANES];
+    int ok[LANES];
+    for (int q = 0; q < LANES; q++) {
+      int x = x0 + q < w ? x0 + q : w - 1; /* the last group repeats a pixel */
+      const double *sm = sums + (size_t)x * nch;
+      float *rec = s->win + ((size_t)y * w + x) * s->win_stride;
+      li[q] = x0 + q < w ? rec + 2 + nf : NULL;
+      double mean[MAX_FEATURES];
+      double inv = 1.0 / sm[0]; /* > 0: every weight is in (0, 1] */
+      for (int k = 0; k < nf; k++) mean[k] = sm[2 + k] * inv;
+      const double *pp = sm + 2 + nf;
+      for (int k = 0; k < nf; k++)
+        for (int l = k; l < nf; l++) {
+          double cov = *pp++ * inv - mean[k] * mean[l];
+          a[k][l][q] = a[l][k][q] = cov;
+        }
+      /* The ridge: features nearly constant in the window (below the
+       * absolute floor) are ignored instead of fitted to the noise. */
+      for (int k = 0; k < nf; k++) {
+        double var = a[k][k][q] > 0.0 ? a[k][k][q] : 0.0;
+        double ridge = k >= F_X ? s->p.xy_ridge * var + 1e-12 : s->p.rel_ridge * var + s->p.ridge;
+        a[k][k][q] = var + ridge;
       }
-    /* The ridge: features nearly constant in the window (below the absolute
-     * floor) are ignored instead of fitted to the noise. */
-    for (int k = 0; k < nf; k++) {
-      double var = a[k * nf + k] > 0.0 ? a[k * nf + k] : 0.0;
-      double ridge = k >= F_X ? s->p.xy_ridge * var + 1e-12 : s->p.rel_ridge * var + s->p.ridge;
-      a[k * nf + k] = var + ridge;
+      rec[0] = (float)inv;
+      rec[1] = (float)(sm[1] * inv);
+      for (int k = 0; k < nf; k++) rec[2 + k] = (float)mean[k];
     }
-    rec[0] = (float)inv;
-    for (int k = 0; k < nf; k++) rec[1 + k] = (float)mean[k];
-    float *li = rec + 1 + nf;
-    /* Only rounding could make a pivot fail: then fall back to the mean. */
-    if (cholesky_inverse_factor(a, nf, li) != 0)
-      for (int k = 0; k < SYM(nf); k++) li[k] = 0.0f;
+    /* Constant sizes let the compiler unroll the small loops. */
+    if (nf == 9)
+      cholesky_inverse_factor(a, 9, li, ok);
+    else
+      cholesky_inverse_factor(a, NF_GUIDE, li, ok);
+    /* Only rounding could make a pivot fail (the ridge is positive): then
+     * the fit falls back to the window mean. */
+    for (int q = 0; q < LANES; q++)
+      if (li[q] && !ok[q])
+        for (int k = 0; k < SYM(nf); k++) li[q][k] = 0.0f;
   }
 }
 
@@ -360,37 +425,50 @@ static void gen_variance(void *arg, int y, double *row) {
   for (int i = 0; i < w * 3; i++) row[i] = v[i];
 }
 
+/* vbar: the box mean of the variance, the noise level of the residual
+ * statistics over the same window. vown, the variance the blend weighs the
+ * bias against: the geometric mean of the pixel's own variance and its mean
+ * over feature-similar pixels (vsim). A plain local mean hands a background
+ * pixel beside a bright highlight the highlight's noise, so it would take a
+ * poor fit; the own value alone is noisy and, at low sample counts,
+ * correlated with the colour. */
 static void use_variance(void *arg, int y, const double *sums) {
   commit_ctx *c = arg;
+  regression *s = c->s;
   int w = c->g->width, h = c->g->height;
+  double lam = s->p.vown;
   for (int x = 0; x < w; x++) {
-    double inv = 1.0 / cv__rbox_count(x, y, w, h, c->s->p.blend_radius);
-    for (int k = 0; k < 3; k++)
-      c->s->vbar[((size_t)y * w + x) * 3 + k] = (float)(sums[(size_t)x * 3 + k] * inv);
+    double inv = 1.0 / cv__rbox_count(x, y, w, h, s->p.blend_radius);
+    for (int k = 0; k < 3; k++) {
+      size_t i = ((size_t)y * w + x) * 3 + k;
+      double vb = sums[(size_t)x * 3 + k] * inv, vo = c->g->variance[i];
+      double vs = c->vsim[(size_t)k * w * h + (size_t)y * w + x];
+      s->vbar[i] = (float)vb;
+      /* A floor on the own value: at 16 samples a dark pixel often saw no
+       * light at all (v = 0, y = 0) though its neighbours did. */
+      vo += s->p.vown_floor * vs;
+      double vt = lam == 0.5 ? sqrt(vs * vo) : pow(vs, 1.0 - lam) * pow(vo, lam);
+      s->vown[i] = (float)(vs > 0.0 ? vt : 0.0);
+    }
   }
-}
-
-static void weight_modulation(void *arg, int y0, int y1) {
-  commit_ctx *c = arg;
-  size_t a = (size_t)y0 * c->g->width, b = (size_t)y1 * c->g->width;
-  for (size_t i = a; i < b; i++)
-    for (int k = 0; k < 3; k++) c->s->wmod[i * 3 + k] *= (float)c->wt[i];
 }
 
 /* (Re)allocates the per-pixel state; kept when the size is unchanged. */
 static int alloc_state(regression *s, int w, int h, int nf) {
   if (s->feat && s->width == w && s->height == h && s->nf == nf) return CV_OK;
   release_buffers(s);
-  size_t n = (size_t)w * (size_t)h, stride = 1 + (size_t)nf + SYM(nf), coef = 3 * ((size_t)nf + 1);
+  size_t n = (size_t)w * (size_t)h, stride = 2 + (size_t)nf + SYM(nf), coef = 1 + 3 * ((size_t)nf + 1);
   if (n > SIZE_MAX / sizeof(float) / (stride + coef + 16)) return CV_ENOMEM;
   s->feat = malloc(sizeof(float) * n * nf);
-  s->wmod = malloc(sizeof(float) * n * 3);
+  s->wdemod = malloc(sizeof(float) * n * 3);
+  s->wt = malloc(sizeof(float) * n);
   s->mod = malloc(sizeof(float) * n * 3);
   s->win = malloc(sizeof(float) * n * stride);
   s->vbar = malloc(sizeof(float) * n * 3);
+  s->vown = malloc(sizeof(float) * n * 3);
   s->coef = malloc(sizeof(float) * n * coef);
   s->fit = malloc(sizeof(float) * n * 3);
-  if (!s->feat || !s->wmod || !s->mod || !s->win || !s->vbar || !s->coef || !s->fit) {
+  if (!s->feat || !s->wdemod || !s->wt || !s->mod || !s->win || !s->vbar || !s->vown || !s->coef || !s->fit) {
     release_buffers(s);
     return CV_ENOMEM;
   }
@@ -413,16 +491,19 @@ static int commit(void *state, const cv_denoise_guides *g, int threads, cv_error
   size_t n = (size_t)w * (size_t)h;
   int rc = alloc_state(s, w, h, nf);
   if (rc) return cv_error_set(err, rc, NULL, 0, "regression denoiser: out of memory for %dx%d", w, h);
-  commit_ctx c = {.s = s, .g = g, .nch = 1 + nf + SYM(nf)};
+  commit_ctx c = {.s = s, .g = g, .nch = 2 + nf + SYM(nf)};
   cv__rbox_pool pool = {0};
   rc = CV_ENOMEM;
   c.row_sums = malloc(sizeof(double) * (size_t)h * NF_GUIDE);
-  c.raw = malloc(sizeof(float) * n * NF_GUIDE);
-  c.filt = malloc(sizeof(float) * n * NF_GUIDE);
-  c.gvar = malloc(sizeof(float) * n * 3);
-  c.vt = malloc(sizeof(double) * n);
-  c.wt = malloc(sizeof(double) * n);
-  if (!c.row_sums || !c.raw || !c.filt || !c.gvar || !c.vt || !c.wt) goto done;
+  if (!c.row_sums) goto done;
+  /* The commit's planes (23 per pixel) live in the execute scratch (at
+   * least 25 per pixel): no allocation, no fresh pages, per commit. */
+  c.raw = s->coef;
+  c.filt = c.raw + n * NF_GUIDE;
+  c.gvar = c.filt + n * NF_GUIDE;
+  c.vsim = c.gvar + n * 3;
+  c.vcol = c.vsim + n * 3;
+  c.vt = c.vcol; /* vcol is not needed after the prefilter */
   if (cv__rbox_pool_init(&pool, cv__thread_count(threads), cv__rbox_scratch(w, c.nch)) != 0) goto done;
 
   /* Log depth needs a positive floor: a millionth of the deepest pixel. */
@@ -452,9 +533,14 @@ static int commit(void *state, const cv_denoise_guides *g, int threads, cv_error
         .group_first = {F_ALBEDO, F_NORMAL, F_DEPTH},
         .group_size = {3, 3, 1},
     };
+    pf.planes = NF_GUIDE + 3;
     for (int k = 0; k < NF_GUIDE; k++) {
-      pf.feat[k] = c.raw + k * n;
+      pf.feat[k] = pf.in[k] = c.raw + k * n;
       pf.out[k] = c.filt + k * n;
+    }
+    for (int k = 0; k < 3; k++) {
+      pf.in[NF_GUIDE + k] = c.vcol + k * n;
+      pf.out[NF_GUIDE + k] = c.vsim + k * n;
     }
     for (int q = 0; q < 3; q++) {
       pf.var[q] = c.gvar + q * n;
@@ -463,12 +549,12 @@ static int commit(void *state, const cv_denoise_guides *g, int threads, cv_error
     if ((rc = cv__prefilter_run(&pf, threads)) != 0) goto done;
   } else {
     memcpy(c.filt, c.raw, sizeof(float) * n * NF_GUIDE);
+    memcpy(c.vsim, c.vcol, sizeof(float) * n * 3);
   }
   if ((rc = cv__parallel_rows(h, threads, fill_pixels, &c)) != 0) goto done;
 
   cv__rbox_pass pa = {w, h, s->p.radius, 1, gen_vt, use_vt, &c, &pool};
   if ((rc = cv__rbox_run(&pa, threads)) != 0) goto done;
-  if ((rc = cv__parallel_rows(h, threads, weight_modulation, &c)) != 0) goto done;
   cv__rbox_pass pb = {w, h, s->p.radius, c.nch, gen_moments, use_moments, &c, &pool};
   if ((rc = cv__rbox_run(&pb, threads)) != 0) goto done;
   cv__rbox_pass pc = {w, h, s->p.blend_radius, 3, gen_variance, use_variance, &c, &pool};
@@ -478,16 +564,14 @@ static int commit(void *state, const cv_denoise_guides *g, int threads, cv_error
 done:
   cv__rbox_pool_free(&pool);
   free(c.row_sums);
-  free(c.raw);
-  free(c.filt);
-  free(c.gvar);
-  free(c.vt);
-  free(c.wt);
   if (rc) return cv_error_set(err, rc, NULL, 0, "regression denoiser: out of memory");
   return CV_OK;
 }
 
 /* ---- execute ---- */
+
+/* Smooth positive part of x, of width `width` (>= 0). */
+static double soft_pos(double x, double width) { return 0.5 * (x + sqrt(x * x + width * width)); }
 
 typedef struct exec_ctx {
   regression *s;
@@ -495,30 +579,36 @@ typedef struct exec_ctx {
   float *out;
 } exec_ctx;
 
-/* Pass 1 input: w y~ (3) and w y~ f (3 per feature; index 3 + 3k + c). */
+/* Pass 1 input: w y~ (3), w y~ f (3 per feature; index 3 + 3k + c) and
+ * w y~^2 (3, at the end). */
 static void gen_colour(void *arg, int y, double *row) {
   exec_ctx *e = arg;
   regression *s = e->s;
-  int w = s->width, nf = s->nf, nch = 3 * (nf + 1);
+  int w = s->width, nf = s->nf, nch = NC1(nf);
   for (int x = 0; x < w; x++) {
     size_t i = (size_t)y * w + x;
     double *o = row + (size_t)x * nch, q[3];
     const float *f = s->feat + i * nf;
-    for (int c = 0; c < 3; c++) o[c] = q[c] = (double)e->color[i * 3 + c] * s->wmod[i * 3 + c];
+    for (int c = 0; c < 3; c++) {
+      double yd = (double)e->color[i * 3 + c] * s->wdemod[i * 3 + c];
+      o[c] = q[c] = yd * s->wt[i];
+      o[nch - 3 + c] = q[c] * yd;
+    }
     for (int k = 0; k < nf; k++)
       for (int c = 0; c < 3; c++) o[3 + 3 * k + c] = q[c] * f[k];
   }
 }
 
-/* Pass 1 output: each window's coefficients b (3) and a (3 per feature). */
+/* Pass 1 output: each window's confidence g and g times its coefficients
+ * b (3) and a (3 per feature). */
 static void use_colour(void *arg, int y, const double *sums) {
   exec_ctx *e = arg;
   regression *s = e->s;
-  int w = s->width, nf = s->nf, nch = 3 * (nf + 1);
+  int w = s->width, nf = s->nf, nch = NC1(nf);
   for (int x = 0; x < w; x++) {
     size_t i = (size_t)y * w + x;
     const double *sm = sums + (size_t)x * nch;
-    const float *rec = s->win + i * s->win_stride, *fm = rec + 1, *li = rec + 1 + nf;
+    const float *rec = s->win + i * s->win_stride, *fm = rec + 2, *li = rec + 2 + nf;
     double inv = rec[0], mean[3], cov[MAX_FEATURES][3], a[MAX_FEATURES][3] = {{0}};
     for (int c = 0; c < 3; c++) mean[c] = sm[c] * inv;
     for (int k = 0; k < nf; k++)
@@ -539,38 +629,52 @@ static void use_colour(void *arg, int y, const double *sums) {
       }
       row += k + 1;
     }
-    float *o = s->coef + i * nch;
+    /* Confidence: the fit's residual variance against the window's noise
+     * (both demodulated, pooled over RGB). Windows the linear model does
+     * not fit (across objects, highlights) lend less to their pixels. */
+    double resid = 0.0;
+    for (int c = 0; c < 3; c++) {
+      double r = sm[nch - 3 + c] * inv - mean[c] * mean[c];
+      for (int k = 0; k < nf; k++) r -= a[k][c] * cov[k][c];
+      resid += r;
+    }
+    double noise = 3.0 * rec[1] + 1e-30, g = 1.0;
+    if (s->p.fit_weight > 0.0)
+      g = noise / (noise + s->p.fit_weight * soft_pos(resid - noise, 0.5 * noise)) + 1e-6;
+    float *o = s->coef + i * (size_t)NC2(nf);
+    o[0] = (float)g;
     for (int c = 0; c < 3; c++) {
       double b = mean[c];
       for (int k = 0; k < nf; k++) b -= a[k][c] * fm[k];
-      o[c] = (float)b;
+      o[1 + c] = (float)(g * b);
     }
     for (int k = 0; k < nf; k++)
-      for (int c = 0; c < 3; c++) o[3 + 3 * k + c] = (float)a[k][c];
+      for (int c = 0; c < 3; c++) o[4 + 3 * k + c] = (float)(g * a[k][c]);
   }
 }
 
 static void gen_coef(void *arg, int y, double *row) {
   exec_ctx *e = arg;
   regression *s = e->s;
-  size_t n = (size_t)s->width * 3 * ((size_t)s->nf + 1);
+  size_t n = (size_t)s->width * NC2(s->nf);
   const float *c = s->coef + (size_t)y * n;
   for (size_t i = 0; i < n; i++) row[i] = c[i];
 }
 
-/* Pass 2 output: the mean fit of the windows holding the pixel, remodulated. */
+/* Pass 2 output: the confidence-weighted mean fit of the windows holding
+ * the pixel, remodulated. */
 static void use_coef(void *arg, int y, const double *sums) {
   exec_ctx *e = arg;
   regression *s = e->s;
-  int w = s->width, h = s->height, nf = s->nf, nch = 3 * (nf + 1);
+  int w = s->width, nf = s->nf, nch = NC2(nf);
   for (int x = 0; x < w; x++) {
     size_t i = (size_t)y * w + x;
     const double *sm = sums + (size_t)x * nch;
     const float *f = s->feat + i * nf;
-    double inv = 1.0 / cv__rbox_count(x, y, w, h, s->p.radius);
+    double inv = 1.0 / sm[0]; /* > 0: every confidence is in (0, 1] */
     for (int c = 0; c < 3; c++) {
-      double r = sm[c];
-      for (int k = 0; k < nf; k++) r += sm[3 + 3 * k + c] * f[k];
+      double r = sm[1 + c];
+      for (int k = 0; k < nf; k++) r += sm[4 + 3 * k + c] * f[k];
       s->fit[i * 3 + c] = (float)(r * inv * s->mod[i * 3 + c]);
     }
   }
@@ -589,30 +693,32 @@ static void gen_residual(void *arg, int y, double *row) {
     }
 }
 
-/* Smooth positive part of x, of width `width` (>= 0). */
-static double soft_pos(double x, double width) { return 0.5 * (x + sqrt(x * x + width * width)); }
-
 /* Pass 3 output: out = y + t (R - y). */
 static void use_residual(void *arg, int y, const double *sums) {
   exec_ctx *e = arg;
   regression *s = e->s;
   int w = s->width, h = s->height;
   double kb = s->p.backoff, alpha = s->p.bias_mean, beta = s->p.bias_square, soft = s->p.softness;
+  double margin = s->p.margin;
   for (int x = 0; x < w; x++) {
     double count = cv__rbox_count(x, y, w, h, s->p.blend_radius), inv = 1.0 / count;
     for (int c = 0; c < 3; c++) {
       size_t i = ((size_t)y * w + x) * 3 + c;
-      double vb = s->vbar[i], mr = sums[(size_t)x * 6 + c] * inv, mr2 = sums[(size_t)x * 6 + 3 + c] * inv;
+      double vb = s->vbar[i], vo = s->vown[i];
+      double mr = sums[(size_t)x * 6 + c] * inv, mr2 = sums[(size_t)x * 6 + 3 + c] * inv;
       /* Two bias estimates: the squared mean residual (noise averages out
        * of it, ~vbar/N; misses bias that changes sign within the window)
        * and the mean squared residual in excess of the noise (catches that,
        * but is noisier). Neither subtracts at a kink: alpha N mr^2 is a
        * plain polynomial, P is smooth. */
-      double bias2 = alpha * count * mr * mr + beta * soft_pos(mr2 - vb, soft * vb);
-      double den = vb + kb * bias2;
-      double t = den > 0.0 ? vb / den : 0.0;
-      double yv = e->color[i];
-      e->out[i] = (float)(yv + t * ((double)s->fit[i] - yv));
+      double yv = e->color[i], ri = (double)s->fit[i] - yv;
+      double bias2 = alpha * count * mr * mr + beta * soft_pos(mr2 - margin * vb, soft * vb);
+      double den = vo + kb * bias2;
+      double t = den > 0.0 ? vo / den : 0.0;
+      double o = yv + t * ri;
+      /* Only a colour near FLT_MAX can overflow the float coefficients;
+       * then the pixel keeps its input rather than turn into Inf or NaN. */
+      e->out[i] = isfinite(o) && fabs(o) <= FLT_MAX ? (float)o : (float)yv;
     }
   }
 }
@@ -620,18 +726,18 @@ static void use_residual(void *arg, int y, const double *sums) {
 static void copy_fit(void *arg, int y0, int y1) {
   exec_ctx *e = arg;
   size_t a = (size_t)y0 * e->s->width * 3, b = (size_t)y1 * e->s->width * 3;
-  memcpy(e->out + a, e->s->fit + a, sizeof(float) * (b - a));
+  for (size_t i = a; i < b; i++) e->out[i] = isfinite(e->s->fit[i]) ? e->s->fit[i] : e->color[i];
 }
 
 static int execute(void *state, const float *color, float *out, int threads) {
   regression *s = state;
   if (!s->committed) return CV_EINVAL;
-  int w = s->width, h = s->height, nch = 3 * (s->nf + 1);
+  int w = s->width, h = s->height, nf = s->nf;
   cv__rbox_pool pool;
-  if (cv__rbox_pool_init(&pool, cv__thread_count(threads), cv__rbox_scratch(w, nch)) != 0) return CV_ENOMEM;
+  if (cv__rbox_pool_init(&pool, cv__thread_count(threads), cv__rbox_scratch(w, NC1(nf))) != 0) return CV_ENOMEM;
   exec_ctx e = {s, color, out};
-  cv__rbox_pass p1 = {w, h, s->p.radius, nch, gen_colour, use_colour, &e, &pool};
-  cv__rbox_pass p2 = {w, h, s->p.radius, nch, gen_coef, use_coef, &e, &pool};
+  cv__rbox_pass p1 = {w, h, s->p.radius, NC1(nf), gen_colour, use_colour, &e, &pool};
+  cv__rbox_pass p2 = {w, h, s->p.radius, NC2(nf), gen_coef, use_coef, &e, &pool};
   cv__rbox_pass p3 = {w, h, s->p.blend_radius, 6, gen_residual, use_residual, &e, &pool};
   int rc = cv__rbox_run(&p1, threads);
   if (!rc) rc = cv__rbox_run(&p2, threads);

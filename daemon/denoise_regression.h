@@ -50,8 +50,10 @@ double cv__rbox_count(int x, int y, int width, int height, int r);
 /* Feature prefilter: non-local means on the features themselves, 3x3
  * patches, distances normalised by the features' variance of the mean
  * (Rousselle et al. 2012 style), so noisy features (behind glass, glossy
- * first hits) are averaged while clean edges stay. */
-enum { CV__PF_FEATURES = 7, CV__PF_GROUPS = 3 };
+ * first hits) are averaged while clean edges stay. The weights average
+ * `planes` planes: the features, and whatever else should be averaged
+ * over feature-similar pixels only. */
+enum { CV__PF_FEATURES = 7, CV__PF_GROUPS = 3, CV__PF_MAX_PLANES = 10 };
 typedef struct cv__prefilter {
   int width, height, radius;
   double k;                            /* distance scale: larger = more smoothing */
@@ -59,7 +61,9 @@ typedef struct cv__prefilter {
   const float *var[CV__PF_GROUPS];     /* per group: summed variance of the mean */
   int group_first[CV__PF_GROUPS], group_size[CV__PF_GROUPS];
   double group_floor[CV__PF_GROUPS];   /* distance floor (feature units squared) */
-  float *out[CV__PF_FEATURES];         /* planes, borrowed; filtered features */
+  int planes;                          /* planes averaged with the weights */
+  const float *in[CV__PF_MAX_PLANES];  /* borrowed */
+  float *out[CV__PF_MAX_PLANES];       /* borrowed; the weighted means */
 } cv__prefilter;
 
 /* Returns 0 or CV_ENOMEM. */

@@ -18,28 +18,19 @@
 #include "denoise_impl.h"
 #include "denoise_regression.h"
 
+#include <math.h>
 #include <string.h>
 
 #define CHUNK 8
 #define NQ CV__PF_GROUPS
-#define NK CV__PF_FEATURES
+#define NP CV__PF_MAX_PLANES
 
-/* Per slot: (CHUNK + 2) rows of per-pixel distances, padded by one column
- * on each side; one row of their vertical sums; the accumulators. */
-static size_t slot_doubles(int w) {
+/* Per slot (in floats): (CHUNK + 2) rows of per-pixel distances padded by
+ * one column on each side, a row of their vertical sums, a row of weights,
+ * a row of inverse pair counts, and the accumulators. */
+static size_t slot_floats(int w) {
   size_t pad = (size_t)w + 2;
-  size_t floats = (size_t)(CHUNK + 3) * pad;
-  return (floats + 1) / 2 + (size_t)CHUNK * (NK + 1) * (size_t)w;
-}
-
-/* ~exp(-d) for d >= 0, without a libm call in the inner loop. */
-static inline float weight_of(float d) {
-  if (d <= 0.0f) return 1.0f;
-  float t = 1.0f + 0.125f * d;
-  t *= t;
-  t *= t;
-  t *= t;
-  return 1.0f / t;
+  return (size_t)(CHUNK + 3) * pad + 2 * (size_t)w + (size_t)CHUNK * (NP + 1) * (size_t)w;
 }
 
 typedef struct band_ctx {
@@ -83,38 +74,58 @@ static int pair_count(int c, int d, int n) {
   return k;
 }
 
-static void chunk_rows(const cv__prefilter *pf, double *slot, int ya, int yb) {
-  int w = pf->width, h = pf->height, R = pf->radius, rows = yb - ya;
+static void chunk_rows(const cv__prefilter *pf, float *slot, int ya, int yb) {
+  int w = pf->width, h = pf->height, R = pf->radius, rows = yb - ya, np = pf->planes;
   size_t pad = (size_t)w + 2;
-  float *buf = (float *)slot, *vs = buf + (size_t)(CHUNK + 2) * pad;
-  double *acc = slot + (slot_doubles(w) - (size_t)CHUNK * (NK + 1) * (size_t)w);
-  memset(acc, 0, sizeof(double) * (size_t)rows * (NK + 1) * (size_t)w);
+  float *buf = slot, *vs = buf + (size_t)(CHUNK + 2) * pad, *wrow = vs + pad, *icx = wrow + w;
+  /* Float accumulators: at most (2R+1)^2 terms of fixed features, so the
+   * rounding (~1e-6 relative) is far below the features' own noise, and it
+   * is the same on any thread count. */
+  float *acc = icx + w;
+  memset(acc, 0, sizeof(float) * (size_t)rows * (np + 1) * (size_t)w);
   for (int dy = -R; dy <= R; dy++)
     for (int dx = -R; dx <= R; dx++) {
+      int x0 = dx < 0 ? -dx : 0, x1 = dx > 0 ? w - dx : w;
+      if (x1 <= x0) continue; /* the offset is wider than the image */
       /* vs is free until the vertical sums: pair_row's scratch. */
       for (int r = ya - 1; r <= yb; r++) pair_row(pf, r, dx, dy, buf + (size_t)(r - (ya - 1)) * pad, vs);
-      int x0 = dx < 0 ? -dx : 0, x1 = dx > 0 ? w - dx : w;
+      /* Inside, all three pairs of a patch row exist; only the end columns
+       * can lose one. */
+      for (int x = x0; x < x1; x++) icx[x] = 1.0f / 3.0f;
+      icx[x0] = 1.0f / (float)pair_count(x0, dx, w);
+      icx[x1 - 1] = 1.0f / (float)pair_count(x1 - 1, dx, w);
       for (int y = ya; y < yb; y++) {
         if (y + dy < 0 || y + dy >= h) continue;
-        float cy = (float)pair_count(y, dy, h);
+        float icy = 1.0f / (float)pair_count(y, dy, h);
         const float *r0 = buf + (size_t)(y - ya) * pad, *r1 = r0 + pad, *r2 = r1 + pad;
         for (size_t i = 0; i < pad; i++) vs[i] = r0[i] + r1[i] + r2[i];
-        double *ay = acc + (size_t)(y - ya) * (NK + 1) * (size_t)w;
-        size_t src = (size_t)(y + dy) * w + dx;
         const float *v = vs + 1;
         for (int x = x0; x < x1; x++) {
-          float np = cy * (float)((x > 0 && x + dx > 0) + 1 + (x < w - 1 && x + dx < w - 1));
-          float wt = weight_of((v[x - 1] + v[x] + v[x + 1]) / np);
-          for (int k = 0; k < NK; k++) ay[(size_t)k * w + x] += wt * pf->feat[k][src + x];
-          ay[(size_t)NK * w + x] += wt;
+          /* ~exp(-d), d >= 0, as (1 + d/8)^-8: no libm call, vectorises. */
+          float d = (v[x - 1] + v[x] + v[x + 1]) * icx[x] * icy;
+          d = d > 0.0f ? d : 0.0f; /* not fmaxf: that is a libm call here */
+          float t = 1.0f + 0.125f * d;
+          t *= t;
+          t *= t;
+          t *= t;
+          wrow[x] = 1.0f / t;
         }
+        float *ay = acc + (size_t)(y - ya) * (np + 1) * (size_t)w;
+        size_t src = (size_t)(y + dy) * w + dx;
+        for (int k = 0; k < np; k++) {
+          float *ak = ay + (size_t)k * w;
+          const float *fk = pf->in[k] + src;
+          for (int x = x0; x < x1; x++) ak[x] += wrow[x] * fk[x];
+        }
+        float *aw = ay + (size_t)np * w;
+        for (int x = x0; x < x1; x++) aw[x] += wrow[x];
       }
     }
   for (int y = ya; y < yb; y++) {
-    const double *ay = acc + (size_t)(y - ya) * (NK + 1) * (size_t)w;
+    const float *ay = acc + (size_t)(y - ya) * (np + 1) * (size_t)w;
     for (int x = 0; x < w; x++) {
-      double inv = 1.0 / ay[(size_t)NK * w + x]; /* >= 1: the pixel itself */
-      for (int k = 0; k < NK; k++) pf->out[k][(size_t)y * w + x] = (float)(ay[(size_t)k * w + x] * inv);
+      float inv = 1.0f / ay[(size_t)np * w + x]; /* >= 1: the pixel itself */
+      for (int k = 0; k < np; k++) pf->out[k][(size_t)y * w + x] = ay[(size_t)k * w + x] * inv;
     }
   }
 }
@@ -122,14 +133,15 @@ static void chunk_rows(const cv__prefilter *pf, double *slot, int ya, int yb) {
 static void prefilter_band(void *arg, int y0, int y1) {
   band_ctx *c = arg;
   int slot = cv__rbox_pool_acquire(c->pool);
-  double *mem = cv__rbox_pool_slot(c->pool, slot);
+  float *mem = (float *)cv__rbox_pool_slot(c->pool, slot);
   for (int ya = y0; ya < y1; ya += CHUNK) chunk_rows(c->pf, mem, ya, ya + CHUNK < y1 ? ya + CHUNK : y1);
   cv__rbox_pool_release(c->pool, slot);
 }
 
 int cv__prefilter_run(const cv__prefilter *pf, int threads) {
   cv__rbox_pool pool;
-  if (cv__rbox_pool_init(&pool, cv__thread_count(threads), slot_doubles(pf->width)) != 0) return CV_ENOMEM;
+  if (cv__rbox_pool_init(&pool, cv__thread_count(threads), (slot_floats(pf->width) + 1) / 2) != 0)
+    return CV_ENOMEM;
   band_ctx c = {pf, &pool};
   int rc = cv__parallel_rows(pf->height, threads, prefilter_band, &c);
   cv__rbox_pool_free(&pool);

@@ -1,19 +1,21 @@
 /* nlm_prefilter.c: the nlm denoiser's commit-time work on features: padding
  * of planes and the variance-aware non-local-means prefilter of the noisy
- * features (Rousselle et al. 2013 prefilter theirs the same way), so feature
- * weights stop rejecting neighbours only because the features are noisy
- * (glass, depth of field, motion-free but sub-pixel geometry). */
+ * features (Rousselle et al. 2013 prefilter theirs the same way). Behind
+ * glass, on rough metal and at sub-pixel geometry the per-pixel means of
+ * albedo, normal and depth are noisy; unfiltered they make the feature
+ * weights reject good neighbours and the albedo demodulation add noise. */
 
 /* Lets GCC if-convert (and so vectorise) the selects of the inner loops; we
  * never enable floating-point traps, and no result changes. */
 #if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC optimize("no-trapping-math")
+#pragma GCC optimize("no-trapping-math", "fp-contract=off")
 #endif
 
 #include "nlm_prefilter.h"
 
 #include "denoise_impl.h"
 
+#include <float.h>
 #include <stdlib.h>
 
 #define PF_TILE 32
@@ -36,14 +38,14 @@ void cv__nlm_pad(const cv__nlm_geom *g, float *p) {
 typedef struct pf_ctx {
   const cv__nlm_geom *g;
   int nch, radius, patch, tiles_x;
-  float k2;
   const float *const *val;
-  const float *const *var;
+  const float *const *scale; /* per channel: 1 / (eps + 2 k^2 V_p) */
+  const float *offset;       /* patch sum of 2 V scale: the expected distance */
   float *const *out;
   float *reduction;
 } pf_ctx;
 
-static void pf_tile(const pf_ctx *e, int tile) {
+CV__NLM_CLONES static void pf_tile(const pf_ctx *e, int tile) {
   const cv__nlm_geom *g = e->g;
   const int R = e->radius, P = e->patch, W = g->width, H = g->height, nch = e->nch;
   const int tx0 = (tile % e->tiles_x) * PF_TILE, ty0 = (tile / e->tiles_x) * PF_TILE;
@@ -70,10 +72,10 @@ static void pf_tile(const pf_ctx *e, int tile) {
         size_t b = cv__nlm_idx(g, tx0 - P, ty0 - P + yy);
         for (int c = 0; c < nch; c++) {
           const float *restrict fp = e->val[c] + b, *restrict fq = e->val[c] + b + qo;
-          const float *restrict vp = e->var[c] + b, *restrict vq = e->var[c] + b + qo;
+          const float *restrict rp = e->scale[c] + b;
           for (int x = 0; x < ew; x++) {
-            float t = fp[x] - fq[x], a = vp[x], q = vq[x], m = a < q ? a : q;
-            d[x] += (t * t - (a + m)) / (PF_EPS + e->k2 * (a + q));
+            float t = fp[x] - fq[x];
+            d[x] += t * t * rp[x];
           }
         }
       }
@@ -95,8 +97,9 @@ static void pf_tile(const pf_ctx *e, int tile) {
         for (int j = 1; j < pn; j++)
           for (int x = 0; x < n; x++) wrow[x] += hs[x + j * PF_TILE];
         double *restrict aw = acc_w + ty * PF_TILE + i0, *restrict aw2 = acc_w2 + ty * PF_TILE + i0;
+        const float *restrict off = e->offset + cv__nlm_idx(g, xa, y);
         for (int x = 0; x < n; x++) {
-          float D = wrow[x] * inv_cnt;
+          float D = (wrow[x] - off[x]) * inv_cnt;
           float wgt = cv__nlm_exp_neg(D > 0 ? -D : 0.0f);
           wrow[x] = wgt;
           aw[x] += wgt;
@@ -116,7 +119,10 @@ static void pf_tile(const pf_ctx *e, int tile) {
       int i = ty * PF_TILE + tx;
       size_t q = cv__nlm_idx(g, tx0 + tx, ty0 + ty);
       double inv = 1.0 / acc_w[i];
-      for (int c = 0; c < nch; c++) e->out[c][q] = (float)(acc[c][i] * inv);
+      for (int c = 0; c < nch; c++) {
+        double v = acc[c][i] * inv; /* a weighted mean of floats; rounding may pass FLT_MAX */
+        e->out[c][q] = v > FLT_MAX ? FLT_MAX : v < -FLT_MAX ? -FLT_MAX : (float)v;
+      }
       e->reduction[q] = (float)(acc_w2[i] * inv * inv);
     }
 }
@@ -125,13 +131,50 @@ static void pf_tiles(void *ctx, int t0, int t1) {
   for (int t = t0; t < t1; t++) pf_tile(ctx, t);
 }
 
-int cv__nlm_prefilter(const cv__nlm_geom *g, int nch, const float *const *val, const float *const *var,
+int cv__nlm_prefilter(const cv__nlm_geom *g, int nch, const float *const *val, float *const *var,
                       float *const *out, float *reduction, int radius, int patch, double k, int threads) {
-  if (nch < 1 || nch > CV__NLM_PREFILTER_MAX_CH || patch > PF_MAX_PATCH || radius + patch > g->border)
+  if (nch < 1 || nch > CV__NLM_PREFILTER_MAX_CH || patch > PF_MAX_PATCH || radius + patch > g->border ||
+      g->border < 1)
     return CV_EINVAL;
-  pf_ctx e = {g, nch, radius, patch, (g->width + PF_TILE - 1) / PF_TILE, (float)(k * k), val, var, out, reduction};
+  size_t ps = (size_t)g->pw * (size_t)g->ph;
+  float *offset = malloc(sizeof(float) * ps);
+  if (!offset) return CV_ENOMEM;
+  /* Distances are judged by p's own noise (a noisy p accepts a clean
+   * neighbour within its noise; a clean p rejects a noisy one), so the scale
+   * is p's alone and precomputed; a noisy pair is expected to differ by
+   * twice p's variance, subtracted as the patch sum `offset`. p's variance
+   * is at least its 3x3 mean: a pixel whose few samples happened to agree
+   * (zero variance behind glass) is not frozen. */
+  const double k2 = 2.0 * k * k;
+  for (size_t i = 0; i < ps; i++) reduction[i] = 0; /* here: the per-pixel expected distance */
+  for (int c = 0; c < nch; c++) {
+    /* The scale into out[c] (free until the filter runs), then over var[c]. */
+    for (int y = 0; y < g->height; y++)
+      for (int x = 0; x < g->width; x++) {
+        size_t q = cv__nlm_idx(g, x, y);
+        double m = 0;
+        for (int j = -1; j <= 1; j++)
+          for (int i = -1; i <= 1; i++) m += var[c][cv__nlm_idx(g, x + i, y + j)];
+        double v = var[c][q] > m / 9 ? var[c][q] : m / 9, r = 1.0 / (PF_EPS + k2 * v);
+        out[c][q] = (float)r;
+        reduction[q] += (float)(2.0 * v * r);
+      }
+    memcpy(var[c], out[c], sizeof(float) * ps);
+    cv__nlm_pad(g, var[c]);
+  }
+  cv__nlm_pad(g, reduction);
+  for (int y = 0; y < g->height; y++)
+    for (int x = 0; x < g->width; x++) {
+      double a = 0;
+      for (int j = -patch; j <= patch; j++)
+        for (int i = -patch; i <= patch; i++) a += reduction[cv__nlm_idx(g, x + i, y + j)];
+      offset[cv__nlm_idx(g, x, y)] = (float)a;
+    }
+  pf_ctx e = {g, nch, radius, patch, (g->width + PF_TILE - 1) / PF_TILE,
+              val, (const float *const *)var, offset, out, reduction};
   int tiles = e.tiles_x * ((g->height + PF_TILE - 1) / PF_TILE);
   int rc = cv__parallel_rows(tiles, threads, pf_tiles, &e);
+  free(offset);
   if (rc) return rc;
   for (int c = 0; c < nch; c++) cv__nlm_pad(g, out[c]);
   cv__nlm_pad(g, reduction);
