@@ -476,10 +476,12 @@ static void bench_one(int si, const char *scenes_dir, const char *cache_dir, con
   if (ref_spp) scene_copy.ref_spp = ref_spp;
   const bench_scene *bs = &scene_copy;
   char path[4096];
-  if (bs->builtin)
-    snprintf(path, sizeof path, "%s", bs->path);
-  else
-    snprintf(path, sizeof path, "%s/%s", scenes_dir, bs->path);
+  int len = bs->builtin ? snprintf(path, sizeof path, "%s", bs->path)
+                        : snprintf(path, sizeof path, "%s/%s", scenes_dir, bs->path);
+  if (len < 0 || (size_t)len >= sizeof path) {
+    fprintf(stderr, "bench_denoise: scene path too long: %s/%s\n", scenes_dir, bs->path);
+    return;
+  }
   cv_scene_options opt;
   cv_scene_options_default(&opt);
   opt.camera_index = bs->camera_index;

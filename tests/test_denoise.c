@@ -725,7 +725,7 @@ static void local_box(const test_image *g, const float *color, float *out) {
  * albedo: texture-preserving, but 0/0 on black pixels. */
 static void local_naive_demodulate(const test_image *g, const float *color, float *out) {
   size_t n = image_floats(g);
-  float *ratio = malloc(n * sizeof *ratio);
+  float *ratio = calloc(n ? n : 1, sizeof *ratio);
   if (!ratio) CV_FAIL("out of memory");
   for (size_t i = 0; i < n; i++) ratio[i] = color[i] / g->albedo[i];
   local_box(g, ratio, out);
