@@ -12,7 +12,7 @@
  *   w = exp(-F(p,q) - (C + sqrt(C^2 + 1)) / 2)
  *
  * with F the feature distance and C the variance-normalised colour distance
- * (a patch term plus a centre-pixel term, see color_scales). The hyperbola
+ * (a patch term plus a centre-pixel term, see scale_rows). The hyperbola
  * is a smooth max(C, 0): w ~ exp(-C) for dissimilar patches and ~1 for
  * patches equal within their noise (C < 0), with no kink. The output is
  * sum w u_q / sum w, multiplied back by the albedo: linear in y for fixed
@@ -27,7 +27,8 @@
 
 /* Lets GCC if-convert (and so vectorise) the selects in the inner loops; we
  * never enable floating-point traps. Changes no results: values are the same
- * IEEE operations in the same order. */
+ * IEEE operations in the same order. No FMA contraction, so the AVX2 and
+ * baseline builds of the tile loop (CV__NLM_CLONES) give the same bits. */
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC optimize("no-trapping-math", "fp-contract=off")
 #endif
@@ -294,60 +295,99 @@ static void scale_rows(void *ctx, int y0, int y1) {
     }
 }
 
-/* Raw features and their per-channel variances into the scratch planes;
- * then the features the filter uses (P_A0..P_Z), prefiltered where they are
- * noisy, and their remaining variances (T_VA..T_VZ). */
-static int prepare_features(nlm_state *s, const cv_denoise_guides *gd, float *const *tmp, int threads) {
-  const int w = s->g.width, h = s->g.height;
+typedef struct commit_ctx {
+  nlm_state *s;
+  const cv_denoise_guides *gd;
+  float *const *tmp;
+  int prefiltered; /* tmp[T_RED] holds the prefilter's variance reduction */
+} commit_ctx;
+
+static const int feature_first[3] = {0, 3, 6}, feature_count[3] = {3, 3, 1};
+
+/* Rows [y0, y1) of the raw features and their per-channel variances into
+ * the scratch planes, and the variances summed per feature (T_VA..T_VZ). */
+static void load_rows(void *ctx, int y0, int y1) {
+  const commit_ctx *e = ctx;
+  const nlm_state *s = e->s;
+  const cv_denoise_guides *gd = e->gd;
   const float *src[3] = {gd->albedo, gd->normal, gd->depth};
   const float *srcv[3] = {gd->albedo_variance, gd->normal_variance, gd->depth_variance};
-  const int first[3] = {0, 3, 6}, count[3] = {3, 3, 1};
-  for (int f = 0; f < 3; f++)
-    for (int c = 0; c < count[f]; c++) {
-      float *pf = tmp[T_F0 + first[f] + c], *pv = tmp[T_FV0 + first[f] + c];
-      for (int y = 0; y < h; y++)
-        for (int x = 0; x < w; x++) {
-          size_t i = (size_t)y * (size_t)w + (size_t)x, q = pidx(s, x, y);
-          pf[q] = src[f][count[f] * i + c];
-          pv[q] = srcv[f] ? clamp_var(srcv[f][count[f] * i + c]) : 0.0f;
+  const int w = s->g.width;
+  for (int y = y0; y < y1; y++)
+    for (int x = 0; x < w; x++) {
+      size_t i = (size_t)y * (size_t)w + (size_t)x, q = pidx(s, x, y);
+      for (int f = 0; f < 3; f++) {
+        double sum = 0;
+        for (int c = 0; c < feature_count[f]; c++) {
+          size_t k = (size_t)feature_count[f] * i + (size_t)c;
+          float v = srcv[f] ? clamp_var(srcv[f][k]) : 0.0f;
+          e->tmp[T_F0 + feature_first[f] + c][q] = src[f][k];
+          e->tmp[T_FV0 + feature_first[f] + c][q] = v;
+          sum += v;
         }
-      cv__nlm_pad(&s->g, pf);
-      cv__nlm_pad(&s->g, pv);
+        e->tmp[T_VA + f][q] = clamp_var(sum);
+      }
     }
-  /* The remaining variance is V sum w^2 / (sum w)^2, summed per feature;
-   * the sums first, as the prefilter overwrites the variance planes. */
-  for (int f = 0; f < 3; f++) {
-    float *dst = tmp[T_VA + f];
-    for (size_t i = 0; i < s->plane_size; i++) {
-      double v = 0;
-      for (int c = 0; c < count[f]; c++) v += tmp[T_FV0 + first[f] + c][i];
-      dst[i] = clamp_var(v);
+}
+
+/* Rows [y0, y1): the features' remaining variance V sum w^2 / (sum w)^2;
+ * the demodulation factor from the (prefiltered) albedo; the raw
+ * demodulated colour variance summed over channels, into T_RED (after its
+ * pixel's reduction has been read). */
+static void demod_rows(void *ctx, int y0, int y1) {
+  const commit_ctx *e = ctx;
+  nlm_state *s = e->s;
+  float *const *tmp = e->tmp;
+  const float aeps = (float)s->prm.albedo_eps;
+  const int w = s->g.width;
+  for (int y = y0; y < y1; y++)
+    for (int x = 0; x < w; x++) {
+      size_t i = (size_t)y * (size_t)w + (size_t)x, q = pidx(s, x, y);
+      if (e->prefiltered)
+        for (int f = 0; f < 3; f++) tmp[T_VA + f][q] *= tmp[T_RED][q];
+      double sum = 0;
+      for (int c = 0; c < 3; c++) {
+        float a = s->pl[P_A0 + c][q];
+        float m = (a < 0 ? 0 : a > 1 ? 1 : a) + aeps;
+        s->pl[P_M0 + c][q] = m;
+        sum += (double)e->gd->variance[3 * i + c] / ((double)m * m);
+      }
+      tmp[T_RED][q] = clamp_var(sum);
     }
+}
+
+/* The features the filter uses (P_A0..P_Z), prefiltered where the guides
+ * give their variance. */
+static int prepare_features(nlm_state *s, commit_ctx *e, int threads) {
+  const cv_denoise_guides *gd = e->gd;
+  float *const *tmp = e->tmp;
+  int rc = cv__parallel_rows(s->g.height, threads, load_rows, e);
+  if (rc) return rc;
+  for (int i = 0; i < 7; i++) {
+    cv__nlm_pad(&s->g, tmp[T_F0 + i]);
+    cv__nlm_pad(&s->g, tmp[T_FV0 + i]);
   }
   /* Only channels with a variance take part: one without would veto every
    * neighbour that differs in it. */
+  const float *srcv[3] = {gd->albedo_variance, gd->normal_variance, gd->depth_variance};
   const float *val[7];
   float *var[7], *out[7];
   int nch = 0;
   for (int f = 0; f < 3; f++)
-    for (int c = 0; c < count[f]; c++) {
-      float *dst = s->pl[P_A0 + first[f] + c];
+    for (int c = 0; c < feature_count[f]; c++) {
+      int j = feature_first[f] + c;
       if (srcv[f] && s->prm.feature_radius > 0) {
-        val[nch] = tmp[T_F0 + first[f] + c];
-        var[nch] = tmp[T_FV0 + first[f] + c];
-        out[nch++] = dst;
+        val[nch] = tmp[T_F0 + j];
+        var[nch] = tmp[T_FV0 + j];
+        out[nch++] = s->pl[P_A0 + j];
       } else {
-        memcpy(dst, tmp[T_F0 + first[f] + c], sizeof(float) * s->plane_size);
+        memcpy(s->pl[P_A0 + j], tmp[T_F0 + j], sizeof(float) * s->plane_size);
       }
     }
+  e->prefiltered = nch > 0;
   if (nch == 0) return CV_OK;
-  float *red = tmp[T_RED];
-  int rc = cv__nlm_prefilter(&s->g, nch, val, var, out, red, s->prm.feature_radius, s->prm.feature_patch,
-                             s->prm.feature_k, threads);
-  if (rc) return rc;
-  for (int f = 0; f < 3; f++)
-    for (size_t i = 0; i < s->plane_size; i++) tmp[T_VA + f][i] *= red[i];
-  return CV_OK;
+  return cv__nlm_prefilter(&s->g, nch, val, var, out, tmp[T_RED], s->prm.feature_radius, s->prm.feature_patch,
+                           s->prm.feature_k, threads);
 }
 
 static int commit(void *state, const cv_denoise_guides *gd, int threads, cv_error *err) {
@@ -378,33 +418,18 @@ static int commit(void *state, const cv_denoise_guides *gd, int threads, cv_erro
   for (int i = 0; i < NUM_TEMP; i++)
     tmp[i] = i < NUM_TEMP_IN_MAIN ? s->pl[temp_in_main[i]] : tbuf + (size_t)(i - NUM_TEMP_IN_MAIN) * s->plane_size;
 
-  int rc = prepare_features(s, gd, tmp, threads);
+  commit_ctx cc = {s, gd, tmp, 0};
+  int rc = prepare_features(s, &cc, threads);
+  if (rc == CV_OK) rc = cv__parallel_rows(g.height, threads, demod_rows, &cc);
   if (rc) {
     free(tbuf);
     release_planes(s);
-    return cv_error_set(err, rc, NULL, 0, "nlm: out of memory in the feature prefilter");
+    return cv_error_set(err, rc, NULL, 0, "nlm: out of memory preparing the features");
   }
-
-  const float aeps = (float)p->albedo_eps;
-  const int w = g.width, h = g.height;
-  /* Demodulation by the (prefiltered) albedo, and the raw demodulated
-   * variance summed over channels (T_RED). */
-  for (int y = 0; y < h; y++)
-    for (int x = 0; x < w; x++) {
-      size_t i = (size_t)y * (size_t)w + (size_t)x, q = pidx(s, x, y);
-      double sum = 0;
-      for (int c = 0; c < 3; c++) {
-        float a = s->pl[P_A0 + c][q];
-        float m = (a < 0 ? 0 : a > 1 ? 1 : a) + aeps;
-        s->pl[P_M0 + c][q] = m;
-        sum += (double)gd->variance[3 * i + c] / ((double)m * m);
-      }
-      tmp[T_RED][q] = clamp_var(sum);
-    }
   for (int c = 0; c < 3; c++) cv__nlm_pad(&s->g, s->pl[P_M0 + c]);
   cv__nlm_pad(&s->g, tmp[T_RED]);
   scale_ctx sc = {s, tmp};
-  rc = cv__parallel_rows(h, threads, scale_rows, &sc);
+  rc = cv__parallel_rows(g.height, threads, scale_rows, &sc);
   free(tbuf);
   if (rc) {
     release_planes(s);

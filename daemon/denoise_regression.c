@@ -26,8 +26,8 @@
  * it with), so the output out = y + t (R - y) reads the residual r = R - y
  * over the (2 blend_radius + 1)^2 = N window:
  *   t = vt / (vt + backoff (alpha N mean(r)^2 + beta P(mean(r^2) - margin vbar)))
- * vbar the box mean of the variance, vt the geometric mean of the pixel's
- * own variance and its mean over feature-similar pixels (from the
+ * vbar the box mean of the variance, vt a weighted geometric mean of the
+ * pixel's own variance and its mean over feature-similar pixels (from the
  * prefilter), P a smooth positive part. Every colour-dependent step is
  * smooth (no thresholds, no min/max of colour values), so D is
  * differentiable everywhere; t = 0 exactly where the variance is zero, so a
@@ -48,6 +48,7 @@
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
 
 #define MAX_FEATURES 9
 #define MAX_RADIUS 32
@@ -98,8 +99,8 @@ static const params default_params = {
     .bias_square = 2.0,
     .margin = 2.0,
     .softness = 0.1,
-    .vown = 0.5,
-    .vown_floor = 0.1,
+    .vown = 0.75,
+    .vown_floor = 0.3,
 };
 
 typedef struct regression {
@@ -427,8 +428,9 @@ static void gen_variance(void *arg, int y, double *row) {
 
 /* vbar: the box mean of the variance, the noise level of the residual
  * statistics over the same window. vown, the variance the blend weighs the
- * bias against: the geometric mean of the pixel's own variance and its mean
- * over feature-similar pixels (vsim). A plain local mean hands a background
+ * bias against: vsim^(1 - vown) (v + vown_floor vsim)^vown, a geometric mean
+ * of the pixel's own variance v and its mean over feature-similar pixels
+ * (vsim). A plain local mean hands a background
  * pixel beside a bright highlight the highlight's noise, so it would take a
  * poor fit; the own value alone is noisy and, at low sample counts,
  * correlated with the colour. */
@@ -447,10 +449,31 @@ static void use_variance(void *arg, int y, const double *sums) {
       /* A floor on the own value: at 16 samples a dark pixel often saw no
        * light at all (v = 0, y = 0) though its neighbours did. */
       vo += s->p.vown_floor * vs;
-      double vt = lam == 0.5 ? sqrt(vs * vo) : pow(vs, 1.0 - lam) * pow(vo, lam);
+      /* The default exponents without pow (two calls per value are most of
+       * this pass's time). */
+      double vt = lam == 0.75  ? sqrt(sqrt(vs * vo) * vo)
+                  : lam == 0.5 ? sqrt(vs * vo)
+                               : pow(vs, 1.0 - lam) * pow(vo, lam);
       s->vown[i] = (float)(vs > 0.0 ? vt : 0.0);
     }
   }
+}
+
+/* A per-pixel buffer. Large ones are aligned to 2 MB and offered to the
+ * kernel for transparent huge pages: a fresh megapixel of state is ~120k
+ * small pages, and faulting them in took longer than the whole filter. */
+static void *plane_alloc(size_t bytes) {
+#ifdef MADV_HUGEPAGE
+  const size_t huge = (size_t)2 << 20;
+  if (bytes >= huge) {
+    void *p = NULL;
+    size_t rounded = (bytes + huge - 1) / huge * huge;
+    if (posix_memalign(&p, huge, rounded) != 0) return NULL;
+    madvise(p, rounded, MADV_HUGEPAGE); /* advice only: failure is harmless */
+    return p;
+  }
+#endif
+  return malloc(bytes);
 }
 
 /* (Re)allocates the per-pixel state; kept when the size is unchanged. */
@@ -459,15 +482,15 @@ static int alloc_state(regression *s, int w, int h, int nf) {
   release_buffers(s);
   size_t n = (size_t)w * (size_t)h, stride = 2 + (size_t)nf + SYM(nf), coef = 1 + 3 * ((size_t)nf + 1);
   if (n > SIZE_MAX / sizeof(float) / (stride + coef + 16)) return CV_ENOMEM;
-  s->feat = malloc(sizeof(float) * n * nf);
-  s->wdemod = malloc(sizeof(float) * n * 3);
-  s->wt = malloc(sizeof(float) * n);
-  s->mod = malloc(sizeof(float) * n * 3);
-  s->win = malloc(sizeof(float) * n * stride);
-  s->vbar = malloc(sizeof(float) * n * 3);
-  s->vown = malloc(sizeof(float) * n * 3);
-  s->coef = malloc(sizeof(float) * n * coef);
-  s->fit = malloc(sizeof(float) * n * 3);
+  s->feat = plane_alloc(sizeof(float) * n * nf);
+  s->wdemod = plane_alloc(sizeof(float) * n * 3);
+  s->wt = plane_alloc(sizeof(float) * n);
+  s->mod = plane_alloc(sizeof(float) * n * 3);
+  s->win = plane_alloc(sizeof(float) * n * stride);
+  s->vbar = plane_alloc(sizeof(float) * n * 3);
+  s->vown = plane_alloc(sizeof(float) * n * 3);
+  s->coef = plane_alloc(sizeof(float) * n * coef);
+  s->fit = plane_alloc(sizeof(float) * n * 3);
   if (!s->feat || !s->wdemod || !s->wt || !s->mod || !s->win || !s->vbar || !s->vown || !s->coef || !s->fit) {
     release_buffers(s);
     return CV_ENOMEM;
@@ -705,13 +728,13 @@ static void use_residual(void *arg, int y, const double *sums) {
     for (int c = 0; c < 3; c++) {
       size_t i = ((size_t)y * w + x) * 3 + c;
       double vb = s->vbar[i], vo = s->vown[i];
+      double yv = e->color[i], ri = (double)s->fit[i] - yv;
       double mr = sums[(size_t)x * 6 + c] * inv, mr2 = sums[(size_t)x * 6 + 3 + c] * inv;
       /* Two bias estimates: the squared mean residual (noise averages out
        * of it, ~vbar/N; misses bias that changes sign within the window)
        * and the mean squared residual in excess of the noise (catches that,
        * but is noisier). Neither subtracts at a kink: alpha N mr^2 is a
        * plain polynomial, P is smooth. */
-      double yv = e->color[i], ri = (double)s->fit[i] - yv;
       double bias2 = alpha * count * mr * mr + beta * soft_pos(mr2 - margin * vb, soft * vb);
       double den = vo + kb * bias2;
       double t = den > 0.0 ? vo / den : 0.0;

@@ -6,7 +6,8 @@
  * weights reject good neighbours and the albedo demodulation add noise. */
 
 /* Lets GCC if-convert (and so vectorise) the selects of the inner loops; we
- * never enable floating-point traps, and no result changes. */
+ * never enable floating-point traps, and no result changes. No FMA
+ * contraction: the AVX2 and baseline builds give the same bits. */
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC optimize("no-trapping-math", "fp-contract=off")
 #endif
@@ -131,6 +132,50 @@ static void pf_tiles(void *ctx, int t0, int t1) {
   for (int t = t0; t < t1; t++) pf_tile(ctx, t);
 }
 
+typedef struct setup_ctx {
+  const cv__nlm_geom *g;
+  int nch, patch;
+  double k2;
+  float *const *var;
+  float *const *out;
+  float *reduction, *offset;
+} setup_ctx;
+
+/* Rows [y0, y1): per channel the scale 1 / (eps + 2 k^2 V) into out[c]
+ * (free until the filter runs), V at least its 3x3 mean, and their summed
+ * expected distance 2 V scale into reduction. */
+static void scale_rows(void *ctx, int y0, int y1) {
+  const setup_ctx *e = ctx;
+  const cv__nlm_geom *g = e->g;
+  for (int y = y0; y < y1; y++)
+    for (int x = 0; x < g->width; x++) {
+      size_t q = cv__nlm_idx(g, x, y);
+      double expect = 0;
+      for (int c = 0; c < e->nch; c++) {
+        double m = 0;
+        for (int j = -1; j <= 1; j++)
+          for (int i = -1; i <= 1; i++) m += e->var[c][cv__nlm_idx(g, x + i, y + j)];
+        double v = e->var[c][q] > m / 9 ? e->var[c][q] : m / 9, r = 1.0 / (PF_EPS + e->k2 * v);
+        e->out[c][q] = (float)r;
+        expect += 2.0 * v * r;
+      }
+      e->reduction[q] = (float)expect;
+    }
+}
+
+/* Rows [y0, y1): the expected distance summed over the patch. */
+static void offset_rows(void *ctx, int y0, int y1) {
+  const setup_ctx *e = ctx;
+  const cv__nlm_geom *g = e->g;
+  for (int y = y0; y < y1; y++)
+    for (int x = 0; x < g->width; x++) {
+      double a = 0;
+      for (int j = -e->patch; j <= e->patch; j++)
+        for (int i = -e->patch; i <= e->patch; i++) a += e->reduction[cv__nlm_idx(g, x + i, y + j)];
+      e->offset[cv__nlm_idx(g, x, y)] = (float)a;
+    }
+}
+
 int cv__nlm_prefilter(const cv__nlm_geom *g, int nch, const float *const *val, float *const *var,
                       float *const *out, float *reduction, int radius, int patch, double k, int threads) {
   if (nch < 1 || nch > CV__NLM_PREFILTER_MAX_CH || patch > PF_MAX_PATCH || radius + patch > g->border ||
@@ -145,35 +190,21 @@ int cv__nlm_prefilter(const cv__nlm_geom *g, int nch, const float *const *val, f
    * twice p's variance, subtracted as the patch sum `offset`. p's variance
    * is at least its 3x3 mean: a pixel whose few samples happened to agree
    * (zero variance behind glass) is not frozen. */
-  const double k2 = 2.0 * k * k;
-  for (size_t i = 0; i < ps; i++) reduction[i] = 0; /* here: the per-pixel expected distance */
-  for (int c = 0; c < nch; c++) {
-    /* The scale into out[c] (free until the filter runs), then over var[c]. */
-    for (int y = 0; y < g->height; y++)
-      for (int x = 0; x < g->width; x++) {
-        size_t q = cv__nlm_idx(g, x, y);
-        double m = 0;
-        for (int j = -1; j <= 1; j++)
-          for (int i = -1; i <= 1; i++) m += var[c][cv__nlm_idx(g, x + i, y + j)];
-        double v = var[c][q] > m / 9 ? var[c][q] : m / 9, r = 1.0 / (PF_EPS + k2 * v);
-        out[c][q] = (float)r;
-        reduction[q] += (float)(2.0 * v * r);
-      }
-    memcpy(var[c], out[c], sizeof(float) * ps);
-    cv__nlm_pad(g, var[c]);
-  }
-  cv__nlm_pad(g, reduction);
-  for (int y = 0; y < g->height; y++)
-    for (int x = 0; x < g->width; x++) {
-      double a = 0;
-      for (int j = -patch; j <= patch; j++)
-        for (int i = -patch; i <= patch; i++) a += reduction[cv__nlm_idx(g, x + i, y + j)];
-      offset[cv__nlm_idx(g, x, y)] = (float)a;
+  setup_ctx se = {g, nch, patch, 2.0 * k * k, var, out, reduction, offset};
+  int rc = cv__parallel_rows(g->height, threads, scale_rows, &se);
+  if (rc == CV_OK) {
+    for (int c = 0; c < nch; c++) { /* the scales replace the variances */
+      cv__nlm_pad(g, out[c]);
+      memcpy(var[c], out[c], sizeof(float) * ps);
     }
-  pf_ctx e = {g, nch, radius, patch, (g->width + PF_TILE - 1) / PF_TILE,
-              val, (const float *const *)var, offset, out, reduction};
-  int tiles = e.tiles_x * ((g->height + PF_TILE - 1) / PF_TILE);
-  int rc = cv__parallel_rows(tiles, threads, pf_tiles, &e);
+    cv__nlm_pad(g, reduction);
+    rc = cv__parallel_rows(g->height, threads, offset_rows, &se);
+  }
+  if (rc == CV_OK) {
+    pf_ctx e = {g, nch, radius, patch, (g->width + PF_TILE - 1) / PF_TILE,
+                val, (const float *const *)var, offset, out, reduction};
+    rc = cv__parallel_rows(e.tiles_x * ((g->height + PF_TILE - 1) / PF_TILE), threads, pf_tiles, &e);
+  }
   free(offset);
   if (rc) return rc;
   for (int c = 0; c < nch; c++) cv__nlm_pad(g, out[c]);
