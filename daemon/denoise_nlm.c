@@ -77,28 +77,41 @@ typedef struct nlm_params {
 } nlm_params;
 
 enum {
-  P_M0, P_M1, P_M2,    /* demodulation factor clamp(albedo,0,1) + eps */
-  P_CR, P_CR0,         /* colour distance scales: patch and centre */
-  P_A0, P_A1, P_A2,    /* albedo (prefiltered) */
-  P_N0, P_N1, P_N2,    /* normal (prefiltered) */
-  P_Z,                 /* depth (prefiltered) */
-  P_RA, P_RN,          /* 1 / (sigma^2 + V_p): albedo and normal */
-  P_CZ, P_GZ,          /* depth denominator: cz + |offset|^2 gz */
-  P_U0, P_U1, P_U2,    /* execute scratch: demodulated colour */
+  P_M0,
+  P_M1,
+  P_M2, /* demodulation factor clamp(albedo,0,1) + eps */
+  P_CR,
+  P_CR0, /* colour distance scales: patch and centre */
+  P_A0,
+  P_A1,
+  P_A2, /* albedo (prefiltered) */
+  P_N0,
+  P_N1,
+  P_N2, /* normal (prefiltered) */
+  P_Z,  /* depth (prefiltered) */
+  P_RA,
+  P_RN, /* 1 / (sigma^2 + V_p): albedo and normal */
+  P_CZ,
+  P_GZ, /* depth denominator: cz + |offset|^2 gz */
+  P_U0,
+  P_U1,
+  P_U2, /* execute scratch: demodulated colour */
   NUM_PLANES
 };
 
 /* Commit-time scratch planes. The first 12 live in main planes that are
  * written only after the features are prepared (fewer fresh pages). */
 enum {
-  T_F0,                /* 7 raw features: albedo RGB, normal XYZ, depth */
-  T_FV0 = T_F0 + 7,    /* their variances per channel */
-  T_RED = T_FV0 + 7,   /* prefilter variance reduction, then the colour variance */
-  T_VA, T_VN, T_VZ,    /* the features' remaining variances, summed over channels */
+  T_F0,              /* 7 raw features: albedo RGB, normal XYZ, depth */
+  T_FV0 = T_F0 + 7,  /* their variances per channel */
+  T_RED = T_FV0 + 7, /* prefilter variance reduction, then the colour variance */
+  T_VA,
+  T_VN,
+  T_VZ, /* the features' remaining variances, summed over channels */
   NUM_TEMP
 };
-static const int temp_in_main[] = {P_U0, P_U1, P_U2, P_M0, P_M1, P_M2, P_CR,
-                                   P_CR0, P_RA, P_RN, P_CZ, P_GZ};
+static const int temp_in_main[] = {P_U0, P_U1,  P_U2, P_M0, P_M1, P_M2,
+                                   P_CR, P_CR0, P_RA, P_RN, P_CZ, P_GZ};
 #define NUM_TEMP_IN_MAIN ((int)(sizeof temp_in_main / sizeof temp_in_main[0]))
 #define NUM_TEMP_OWN (NUM_TEMP - NUM_TEMP_IN_MAIN)
 
@@ -177,11 +190,12 @@ static int set_param(void *state, const char *name, double v, cv_error *err) {
       *table[i].dp = v;
     return CV_OK;
   }
-  return cv_error_set(err, CV_EINVAL, NULL, 0,
-                      "nlm: unknown parameter '%s' (have: radius, patch, var_radius, feature_radius, "
-                      "feature_patch, feature_k, k, k_center, sigma_albedo, sigma_normal, sigma_depth, "
-                      "depth_tolerance, albedo_eps)",
-                      name);
+  return cv_error_set(
+      err, CV_EINVAL, NULL, 0,
+      "nlm: unknown parameter '%s' (have: radius, patch, var_radius, feature_radius, "
+      "feature_patch, feature_k, k, k_center, sigma_albedo, sigma_normal, sigma_depth, "
+      "depth_tolerance, albedo_eps)",
+      name);
 }
 
 static inline size_t pidx(const nlm_state *s, int x, int y) { return cv__nlm_idx(&s->g, x, y); }
@@ -194,11 +208,11 @@ static float to_float(double v) {
 
 static float clamp_var(double v) { return v > VAR_MAX ? VAR_MAX : (float)v; }
 
-#define SORT2(a, b)             \
-  do {                          \
-    float lo_ = a < b ? a : b;  \
-    b = a < b ? b : a;          \
-    a = lo_;                    \
+#define SORT2(a, b)            \
+  do {                         \
+    float lo_ = a < b ? a : b; \
+    b = a < b ? b : a;         \
+    a = lo_;                   \
   } while (0)
 
 /* Median of the (2r+1)^2 neighbourhood (r <= border) of pixel (x, y) of
@@ -206,10 +220,26 @@ static float clamp_var(double v) { return v > VAR_MAX ? VAR_MAX : (float)v; }
 static float median_at(const nlm_state *s, const float *src, int x, int y, int r) {
   if (r == 1) {
     const float *a = src + pidx(s, x - 1, y - 1), *b = a + s->g.pw, *c = b + s->g.pw;
-    float p0 = a[0], p1 = a[1], p2 = a[2], p3 = b[0], p4 = b[1], p5 = b[2], p6 = c[0], p7 = c[1], p8 = c[2];
-    SORT2(p1, p2); SORT2(p4, p5); SORT2(p7, p8); SORT2(p0, p1); SORT2(p3, p4); SORT2(p6, p7);
-    SORT2(p1, p2); SORT2(p4, p5); SORT2(p7, p8); SORT2(p0, p3); SORT2(p5, p8); SORT2(p4, p7);
-    SORT2(p3, p6); SORT2(p1, p4); SORT2(p2, p5); SORT2(p4, p7); SORT2(p4, p2); SORT2(p6, p4);
+    float p0 = a[0], p1 = a[1], p2 = a[2], p3 = b[0], p4 = b[1], p5 = b[2], p6 = c[0], p7 = c[1],
+          p8 = c[2];
+    SORT2(p1, p2);
+    SORT2(p4, p5);
+    SORT2(p7, p8);
+    SORT2(p0, p1);
+    SORT2(p3, p4);
+    SORT2(p6, p7);
+    SORT2(p1, p2);
+    SORT2(p4, p5);
+    SORT2(p7, p8);
+    SORT2(p0, p3);
+    SORT2(p5, p8);
+    SORT2(p4, p7);
+    SORT2(p3, p6);
+    SORT2(p1, p4);
+    SORT2(p2, p5);
+    SORT2(p4, p7);
+    SORT2(p4, p2);
+    SORT2(p6, p4);
     SORT2(p4, p2);
     return p4;
   }
@@ -272,7 +302,8 @@ static void scale_rows(void *ctx, int y0, int y1) {
         const float *row = vsum + pidx(s, x, y + j);
         for (int i = -P; i <= P; i++) vp += row[i];
       }
-      double raw = vsum[q], med = median_at(s, vsum, x, y, p->var_radius), own = raw > med ? raw : med;
+      double raw = vsum[q], med = median_at(s, vsum, x, y, p->var_radius),
+             own = raw > med ? raw : med;
       /* Scales stay above FLT_MIN, so an infinite distance times a scale
        * is never 0 * inf. */
       double rp = 1.0 / (COLOR_EPS + k2 * vp), r0 = 1.0 / (COLOR_EPS + kc2 * own);
@@ -386,8 +417,8 @@ static int prepare_features(nlm_state *s, commit_ctx *e, int threads) {
     }
   e->prefiltered = nch > 0;
   if (nch == 0) return CV_OK;
-  return cv__nlm_prefilter(&s->g, nch, val, var, out, tmp[T_RED], s->prm.feature_radius, s->prm.feature_patch,
-                           s->prm.feature_k, threads);
+  return cv__nlm_prefilter(&s->g, nch, val, var, out, tmp[T_RED], s->prm.feature_radius,
+                           s->prm.feature_patch, s->prm.feature_k, threads);
 }
 
 static int commit(void *state, const cv_denoise_guides *gd, int threads, cv_error *err) {
@@ -403,7 +434,8 @@ static int commit(void *state, const cv_denoise_guides *gd, int threads, cv_erro
     return cv_error_set(err, CV_ENOMEM, NULL, 0, "nlm: image too large");
   /* The planes are kept from the last commit of the same geometry: a
    * render re-commits every pass, and fresh pages cost more than the work. */
-  if (s->buf && (plane_size != s->plane_size || memcmp(&g, &s->g, sizeof g) != 0)) release_planes(s);
+  if (s->buf && (plane_size != s->plane_size || memcmp(&g, &s->g, sizeof g) != 0))
+    release_planes(s);
   s->g = g;
   s->plane_size = plane_size;
   if (!s->buf) s->buf = malloc(s->plane_size * sizeof(float) * NUM_PLANES);
@@ -416,7 +448,8 @@ static int commit(void *state, const cv_denoise_guides *gd, int threads, cv_erro
   for (int i = 0; i < NUM_PLANES; i++) s->pl[i] = s->buf + (size_t)i * s->plane_size;
   float *tmp[NUM_TEMP];
   for (int i = 0; i < NUM_TEMP; i++)
-    tmp[i] = i < NUM_TEMP_IN_MAIN ? s->pl[temp_in_main[i]] : tbuf + (size_t)(i - NUM_TEMP_IN_MAIN) * s->plane_size;
+    tmp[i] = i < NUM_TEMP_IN_MAIN ? s->pl[temp_in_main[i]]
+                                  : tbuf + (size_t)(i - NUM_TEMP_IN_MAIN) * s->plane_size;
 
   commit_ctx cc = {s, gd, tmp, 0};
   int rc = prepare_features(s, &cc, threads);
@@ -436,7 +469,8 @@ static int commit(void *state, const cv_denoise_guides *gd, int threads, cv_erro
     return cv_error_set(err, rc, NULL, 0, "nlm: cannot start threads");
   }
   int planes[] = {P_CR, P_CR0, P_RA, P_RN, P_CZ, P_GZ};
-  for (size_t i = 0; i < sizeof planes / sizeof planes[0]; i++) cv__nlm_pad(&s->g, s->pl[planes[i]]);
+  for (size_t i = 0; i < sizeof planes / sizeof planes[0]; i++)
+    cv__nlm_pad(&s->g, s->pl[planes[i]]);
   return CV_OK;
 }
 
@@ -468,7 +502,8 @@ CV__NLM_CLONES static void filter_tile(const exec_ctx *e, int tile) {
   const float *CR = s->pl[P_CR], *CR0 = s->pl[P_CR0];
   /* C = (S - 2V) / (eps + 2 k^2 V) = r (S + 2 eps / 2k^2) - 1 / k^2 with
    * r = 1 / (eps + 2 k^2 V): the subtracted expectation needs no plane. */
-  const float k2 = (float)(2.0 * s->prm.k * s->prm.k), kc2 = (float)(2.0 * s->prm.k_center * s->prm.k_center);
+  const float k2 = (float)(2.0 * s->prm.k * s->prm.k),
+              kc2 = (float)(2.0 * s->prm.k_center * s->prm.k_center);
   const float e1 = 2.0f * COLOR_EPS / k2, e0 = 2.0f * COLOR_EPS / kc2, ck = 2.0f / k2 + 2.0f / kc2;
   const float *A0 = s->pl[P_A0], *A1 = s->pl[P_A1], *A2 = s->pl[P_A2];
   const float *N0 = s->pl[P_N0], *N1 = s->pl[P_N1], *N2 = s->pl[P_N2];
@@ -483,21 +518,15 @@ CV__NLM_CLONES static void filter_tile(const exec_ctx *e, int tile) {
       for (int yy = 0; yy < eh; yy++) {
         size_t b = pidx(s, tx0 - P, ty0 - P + yy);
         const float *restrict up0 = U0 + b, *restrict up1 = U1 + b, *restrict up2 = U2 + b;
-        const float *restrict uq0 = U0 + b + qo, *restrict uq1 = U1 + b + qo, *restrict uq2 = U2 + b + qo;
+        const float *restrict uq0 = U0 + b + qo, *restrict uq1 = U1 + b + qo,
+                              *restrict uq2 = U2 + b + qo;
         float *restrict d = dist + yy * EXT_W;
         for (int x = 0; x < ew; x++) {
           float t0 = up0[x] - uq0[x], t1 = up1[x] - uq1[x], t2 = up2[x] - uq2[x];
           d[x] = t0 * t0 + t1 * t1 + t2 * t2;
         }
       }
-      /* Horizontal patch sums. */
-      for (int yy = 0; yy < eh; yy++) {
-        const float *restrict d = dist + yy * EXT_W;
-        float *restrict hs = hsum + yy * TILE_W;
-        for (int x = 0; x < tw; x++) hs[x] = d[x];
-        for (int i = 1; i < pn; i++)
-          for (int x = 0; x < tw; x++) hs[x] += d[x + i];
-      }
+      cv__nlm_horizontal_sums(dist, EXT_W, hsum, TILE_W, eh, tw, pn);
       /* Vertical patch sums, weights, accumulation. */
       for (int ty = 0; ty < th; ty++) {
         int y = ty0 + ty;
@@ -507,15 +536,20 @@ CV__NLM_CLONES static void filter_tile(const exec_ctx *e, int tile) {
         size_t b = pidx(s, xa, y);
         int i0 = xa - tx0, n = xb - xa;
         const float *restrict hs = hsum + ty * TILE_W + i0;
-        const float *restrict uq0 = U0 + b + qo, *restrict uq1 = U1 + b + qo, *restrict uq2 = U2 + b + qo;
+        const float *restrict uq0 = U0 + b + qo, *restrict uq1 = U1 + b + qo,
+                              *restrict uq2 = U2 + b + qo;
         const float *restrict ap0 = A0 + b, *restrict ap1 = A1 + b, *restrict ap2 = A2 + b;
-        const float *restrict aq0 = A0 + b + qo, *restrict aq1 = A1 + b + qo, *restrict aq2 = A2 + b + qo;
+        const float *restrict aq0 = A0 + b + qo, *restrict aq1 = A1 + b + qo,
+                              *restrict aq2 = A2 + b + qo;
         const float *restrict np0 = N0 + b, *restrict np1 = N1 + b, *restrict np2 = N2 + b;
-        const float *restrict nq0 = N0 + b + qo, *restrict nq1 = N1 + b + qo, *restrict nq2 = N2 + b + qo;
+        const float *restrict nq0 = N0 + b + qo, *restrict nq1 = N1 + b + qo,
+                              *restrict nq2 = N2 + b + qo;
         const float *restrict zp = Z + b, *restrict zq = Z + b + qo;
-        const float *restrict ra = RA + b, *restrict rn = RN + b, *restrict cz = CZ + b, *restrict gz = GZ + b;
+        const float *restrict ra = RA + b, *restrict rn = RN + b, *restrict cz = CZ + b,
+                              *restrict gz = GZ + b;
         double *restrict aw = acc_w + ty * TILE_W + i0;
-        double *restrict au0 = acc_u[0] + ty * TILE_W + i0, *restrict au1 = acc_u[1] + ty * TILE_W + i0,
+        double *restrict au0 = acc_u[0] + ty * TILE_W + i0,
+                         *restrict au1 = acc_u[1] + ty * TILE_W + i0,
                          *restrict au2 = acc_u[2] + ty * TILE_W + i0;
         for (int x = 0; x < n; x++) csum[x] = hs[x];
         for (int j = 1; j < pn; j++)

@@ -33,7 +33,8 @@ void cv__nlm_pad(const cv__nlm_geom *g, float *p) {
   }
   size_t bytes = sizeof(float) * (size_t)g->pw;
   for (int y = -b; y < 0; y++) memcpy(p + cv__nlm_idx(g, -b, y), p + cv__nlm_idx(g, -b, 0), bytes);
-  for (int y = h; y < h + b; y++) memcpy(p + cv__nlm_idx(g, -b, y), p + cv__nlm_idx(g, -b, h - 1), bytes);
+  for (int y = h; y < h + b; y++)
+    memcpy(p + cv__nlm_idx(g, -b, y), p + cv__nlm_idx(g, -b, h - 1), bytes);
 }
 
 typedef struct pf_ctx {
@@ -50,7 +51,8 @@ CV__NLM_CLONES static void pf_tile(const pf_ctx *e, int tile) {
   const cv__nlm_geom *g = e->g;
   const int R = e->radius, P = e->patch, W = g->width, H = g->height, nch = e->nch;
   const int tx0 = (tile % e->tiles_x) * PF_TILE, ty0 = (tile / e->tiles_x) * PF_TILE;
-  const int tw = tx0 + PF_TILE <= W ? PF_TILE : W - tx0, th = ty0 + PF_TILE <= H ? PF_TILE : H - ty0;
+  const int tw = tx0 + PF_TILE <= W ? PF_TILE : W - tx0,
+            th = ty0 + PF_TILE <= H ? PF_TILE : H - ty0;
   const int ew = tw + 2 * P, eh = th + 2 * P, pn = 2 * P + 1;
   const float inv_cnt = 1.0f / ((float)nch * (float)(pn * pn));
   const ptrdiff_t pw = g->pw;
@@ -80,13 +82,7 @@ CV__NLM_CLONES static void pf_tile(const pf_ctx *e, int tile) {
           }
         }
       }
-      for (int yy = 0; yy < eh; yy++) {
-        const float *restrict d = dist + yy * PF_EXT;
-        float *restrict hs = hsum + yy * PF_TILE;
-        for (int x = 0; x < tw; x++) hs[x] = d[x];
-        for (int i = 1; i < pn; i++)
-          for (int x = 0; x < tw; x++) hs[x] += d[x + i];
-      }
+      cv__nlm_horizontal_sums(dist, PF_EXT, hsum, PF_TILE, eh, tw, pn);
       for (int ty = 0; ty < th; ty++) {
         int y = ty0 + ty;
         if (y + dy < 0 || y + dy >= H) continue;
@@ -177,9 +173,10 @@ static void offset_rows(void *ctx, int y0, int y1) {
 }
 
 int cv__nlm_prefilter(const cv__nlm_geom *g, int nch, const float *const *val, float *const *var,
-                      float *const *out, float *reduction, int radius, int patch, double k, int threads) {
-  if (nch < 1 || nch > CV__NLM_PREFILTER_MAX_CH || patch > PF_MAX_PATCH || radius + patch > g->border ||
-      g->border < 1)
+                      float *const *out, float *reduction, int radius, int patch, double k,
+                      int threads) {
+  if (nch < 1 || nch > CV__NLM_PREFILTER_MAX_CH || patch > PF_MAX_PATCH ||
+      radius + patch > g->border || g->border < 1)
     return CV_EINVAL;
   size_t ps = (size_t)g->pw * (size_t)g->ph;
   float *offset = malloc(sizeof(float) * ps);
@@ -201,9 +198,18 @@ int cv__nlm_prefilter(const cv__nlm_geom *g, int nch, const float *const *val, f
     rc = cv__parallel_rows(g->height, threads, offset_rows, &se);
   }
   if (rc == CV_OK) {
-    pf_ctx e = {g, nch, radius, patch, (g->width + PF_TILE - 1) / PF_TILE,
-                val, (const float *const *)var, offset, out, reduction};
-    rc = cv__parallel_rows(e.tiles_x * ((g->height + PF_TILE - 1) / PF_TILE), threads, pf_tiles, &e);
+    pf_ctx e = {g,
+                nch,
+                radius,
+                patch,
+                (g->width + PF_TILE - 1) / PF_TILE,
+                val,
+                (const float *const *)var,
+                offset,
+                out,
+                reduction};
+    rc =
+        cv__parallel_rows(e.tiles_x * ((g->height + PF_TILE - 1) / PF_TILE), threads, pf_tiles, &e);
   }
   free(offset);
   if (rc) return rc;

@@ -41,14 +41,30 @@ static inline float cv__nlm_exp_neg(float x) {
   t = t < -150.0f ? -150.0f : t;
   float r = (t + 12582912.0f) - 12582912.0f; /* round to nearest integer */
   float f = (t - r) * 0.693147181f;          /* |f| <= ln2 / 2 */
-  float p = 1.0f + f * (1.0f + f * (0.5f + f * (0.166666672f + f * (0.0416666679f +
-                                                                    f * (0.00833333377f + f * 0.00138888892f)))));
+  float p =
+      1.0f +
+      f * (1.0f + f * (0.5f + f * (0.166666672f + f * (0.0416666679f + f * (0.00833333377f +
+                                                                            f * 0.00138888892f)))));
   int32_t n = (int32_t)r;
   n = n < -127 ? -127 : n; /* 2^-127 -> bits 0: exactly 0 */
   int32_t bits = (n + 127) << 23;
   float scale;
   memcpy(&scale, &bits, sizeof scale);
   return p * scale;
+}
+
+/* Horizontal patch sums of a tile: hsum[y][x] = sum of dist[y][x .. x+pn-1]
+ * for x < tw and y < rows (row strides in floats). Shared by the colour
+ * filter and the feature prefilter. */
+static inline void cv__nlm_horizontal_sums(const float *dist, int dist_stride, float *hsum,
+                                           int hsum_stride, int rows, int tw, int pn) {
+  for (int yy = 0; yy < rows; yy++) {
+    const float *restrict d = dist + (size_t)yy * dist_stride;
+    float *restrict hs = hsum + (size_t)yy * hsum_stride;
+    for (int x = 0; x < tw; x++) hs[x] = d[x];
+    for (int i = 1; i < pn; i++)
+      for (int x = 0; x < tw; x++) hs[x] += d[x + i];
+  }
 }
 
 /* Non-local-means prefilter of nch (<= CV__NLM_PREFILTER_MAX_CH) feature
@@ -63,6 +79,7 @@ static inline float cv__nlm_exp_neg(float x) {
  * CV_EINVAL (radius + patch > border) or CV_ENOMEM. */
 #define CV__NLM_PREFILTER_MAX_CH 7
 int cv__nlm_prefilter(const cv__nlm_geom *g, int nch, const float *const *val, float *const *var,
-                      float *const *out, float *reduction, int radius, int patch, double k, int threads);
+                      float *const *out, float *reduction, int radius, int patch, double k,
+                      int threads);
 
 #endif
