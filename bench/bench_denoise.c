@@ -192,86 +192,43 @@ static int hash_tree(hasher *k, const char *dir, const char *rel, int sources_on
   return rc;
 }
 
-/* ---- moments -> denoiser inputs ---- */
+/* --param DENOISER:NAME=VALUE, for tuning runs: applied to that denoiser
+ * after new, before commit. */
+typedef struct bench_param {
+  char denoiser[64], name[64];
+  double value;
+} bench_param;
+static bench_param params[MAX_SELECT];
+static int num_params;
 
-static float to_float(double v) {
-  if (!(v == v)) return 0.0f;
-  if (v > FLT_MAX) return FLT_MAX;
-  if (v < -FLT_MAX) return -FLT_MAX;
-  return (float)v;
+static int parse_param(const char *text) {
+  const char *colon = strchr(text, ':'), *eq = strchr(text, '=');
+  if (!colon || !eq || eq < colon || num_params >= MAX_SELECT) return -1;
+  bench_param *p = &params[num_params];
+  size_t dn = (size_t)(colon - text), nn = (size_t)(eq - colon - 1);
+  if (dn == 0 || nn == 0 || dn >= sizeof p->denoiser || nn >= sizeof p->name) return -1;
+  memcpy(p->denoiser, text, dn);
+  p->denoiser[dn] = 0;
+  memcpy(p->name, colon + 1, nn);
+  p->name[nn] = 0;
+  char *end = NULL;
+  p->value = strtod(eq + 1, &end);
+  if (end == eq + 1 || *end) return -1;
+  num_params++;
+  return 0;
 }
 
-/* Everything the denoiser reads, as the daemon will hand it over: the
- * colour mean and its variance, the feature means and their variances. */
-typedef struct bench_input {
-  int w, h;
-  float *color, *variance, *albedo, *normal, *depth, *albedo_var, *normal_var, *depth_var;
-} bench_input;
-
-static void input_free(bench_input *in) {
-  free(in->color);
-  free(in->variance);
-  free(in->albedo);
-  free(in->normal);
-  free(in->depth);
-  free(in->albedo_var);
-  free(in->normal_var);
-  free(in->depth_var);
-  memset(in, 0, sizeof *in);
-}
-
-static int input_from_moments(bench_input *in, const cv_moments *m) {
-  memset(in, 0, sizeof *in);
-  size_t n = (size_t)m->width * (size_t)m->height;
-  in->w = m->width;
-  in->h = m->height;
-  in->color = malloc(3 * n * sizeof(float));
-  in->variance = malloc(3 * n * sizeof(float));
-  in->albedo = malloc(3 * n * sizeof(float));
-  in->normal = malloc(3 * n * sizeof(float));
-  in->depth = malloc(n * sizeof(float));
-  in->albedo_var = malloc(3 * n * sizeof(float));
-  in->normal_var = malloc(3 * n * sizeof(float));
-  in->depth_var = malloc(n * sizeof(float));
-  if (!in->color || !in->variance || !in->albedo || !in->normal || !in->depth || !in->albedo_var ||
-      !in->normal_var || !in->depth_var) {
-    input_free(in);
-    return CV_ENOMEM;
-  }
-  for (size_t i = 0; i < n; i++) {
-    const cv_pixel_moments *p = &m->pixels[i];
-    double norm = p->n >= 2 ? 1.0 / ((double)p->n * (double)(p->n - 1)) : 0.0;
-    for (int c = 0; c < 3; c++) {
-      in->color[3 * i + c] = to_float(p->mean[c]);
-      in->variance[3 * i + c] = to_float(cv_pixel_variance_of_mean(p, c));
-      in->albedo[3 * i + c] = to_float(p->feature_mean[CV_FEATURE_ALBEDO + c]);
-      in->normal[3 * i + c] = to_float(p->feature_mean[CV_FEATURE_NORMAL + c]);
-      in->albedo_var[3 * i + c] = to_float(p->feature_m2[CV_FEATURE_ALBEDO + c] * norm);
-      in->normal_var[3 * i + c] = to_float(p->feature_m2[CV_FEATURE_NORMAL + c] * norm);
+static int apply_params(cv_denoiser *d, const char *name, cv_error *err) {
+  for (int i = 0; i < num_params; i++)
+    if (strcmp(params[i].denoiser, name) == 0) {
+      int rc = cv_denoiser_set_param(d, params[i].name, params[i].value, err);
+      if (rc) return rc;
     }
-    in->depth[i] = to_float(p->feature_mean[CV_FEATURE_DEPTH]);
-    in->depth_var[i] = to_float(p->feature_m2[CV_FEATURE_DEPTH] * norm);
-  }
-  return CV_OK;
-}
-
-static cv_denoise_guides guides_of(const bench_input *in) {
-  cv_denoise_guides g = {
-      .width = in->w,
-      .height = in->h,
-      .variance = in->variance,
-      .albedo = in->albedo,
-      .normal = in->normal,
-      .depth = in->depth,
-      .albedo_variance = in->albedo_var,
-      .normal_variance = in->normal_var,
-      .depth_variance = in->depth_var,
-  };
-  return g;
+  return 0;
 }
 
 /* new + commit + execute; times in seconds. Returns 0, or prints why not. */
-static int run_denoiser(const char *name, const bench_input *in, float *out, double *commit_s,
+static int run_denoiser(const char *name, const cv_film *in, float *out, double *commit_s,
                         double *execute_s, char *why, size_t why_size) {
   cv_denoiser *d = NULL;
   cv_error err = {0};
@@ -281,7 +238,13 @@ static int run_denoiser(const char *name, const bench_input *in, float *out, dou
     snprintf(why, why_size, "new: %s", cv_error_format(&err, buf, sizeof buf));
     return rc;
   }
-  cv_denoise_guides g = guides_of(in);
+  rc = apply_params(d, name, &err);
+  if (rc) {
+    snprintf(why, why_size, "param: %s", cv_error_format(&err, buf, sizeof buf));
+    cv_denoiser_release(d);
+    return rc;
+  }
+  cv_denoise_guides g = cv_denoise_guides_of_film(in);
   double t0 = now();
   rc = cv_denoiser_commit(d, &g, &err);
   double t1 = now();
@@ -584,8 +547,8 @@ static void bench_one(int si, const char *scenes_dir, const char *cache_dir, con
     }
     cv_moments_free(&part);
     done = spps[s];
-    bench_input in;
-    if (input_from_moments(&in, &m)) {
+    cv_film in;
+    if (cv_film_from_moments(&in, &m, NULL)) {
       printf("  %5u out of memory\n", spps[s]);
       break;
     }
@@ -609,7 +572,7 @@ static void bench_one(int si, const char *scenes_dir, const char *cache_dir, con
       r->den_rel = den.corrected;
       r->ratio = den.corrected > 0.0 ? noisy.corrected / den.corrected : INFINITY;
     }
-    input_free(&in);
+    cv_film_free(&in);
     fflush(stdout);
   }
   scene_ran[si] = done == spps[NUM_SPPS - 1];
@@ -644,8 +607,8 @@ static void bench_speed(double ms_per_mp[MAX_DENOISERS]) {
   int rc = cv_render_image(scene, &st, 0, TIMING_SPP, &m, NULL, NULL);
   double render_s = now() - t0;
   cv_scene_free(scene);
-  bench_input in;
-  if (rc || input_from_moments(&in, &m)) {
+  cv_film in;
+  if (rc || cv_film_from_moments(&in, &m, NULL)) {
     printf("speed: the %dx%d render failed\n", TIMING_SIDE, TIMING_SIDE);
     cv_moments_free(&m);
     return;
@@ -678,7 +641,7 @@ static void bench_speed(double ms_per_mp[MAX_DENOISERS]) {
            (best_c + best_e) * 1e3, ms_per_mp[d]);
   }
   free(out);
-  input_free(&in);
+  cv_film_free(&in);
 }
 
 /* Worst ratio over the scenes that count, at spp index s; *which = its
@@ -720,6 +683,7 @@ static void usage(FILE *f) {
   fprintf(f,
           "usage: bench_denoise [--scene NAME]... [--denoiser NAME]... [--cache DIR]\n"
           "                     [--scenes DIR] [--ref-spp N] [--no-speed]\n"
+          "                     [--param DENOISER:NAME=VALUE]...\n"
           "--ref-spp N overrides every scene's reference spp (quick looks; own cache entry).\n"
           "Environment: BENCH_CACHE (reference cache, default %s),\n"
           "CV_SHARED_SCENES (default %s/../shared/scenes).\n",
@@ -747,6 +711,8 @@ int main(int argc, char **argv) {
       ref_spp = (uint32_t)atol(argv[++i]);
     else if (strcmp(a, "--no-speed") == 0)
       speed = 0;
+    else if (strcmp(a, "--param") == 0 && v && parse_param(v) == 0)
+      i++;
     else if (strcmp(a, "--help") == 0 || strcmp(a, "-h") == 0) {
       usage(stdout);
       return 0;

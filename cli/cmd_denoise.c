@@ -26,7 +26,10 @@ static void denoise_usage(FILE *out) {
           "usage: converge denoise IN.exr -o OUT.exr [options]\n"
           "\n"
           "IN.exr holds the renderer's channels: the noisy colour (noisy.R/G/B if\n"
-          "present, else R,G,B), variance.R/G/B, albedo.R/G/B, normal.X/Y/Z and depth.Z.\n"
+          "present, else R,G,B), variance.R/G/B, albedo.R/G/B, normal.X/Y/Z and depth.Z,\n"
+          "and, if present, the feature variances albedoVariance.R/G/B,\n"
+          "normalVariance.X/Y/Z and depthVariance.Z (they let the denoiser prefilter\n"
+          "noisy features).\n"
           "OUT.exr gets every input channel, noisy.R/G/B = the noisy colour,\n"
           "R,G,B = the denoised colour, and the attribute converge:denoiser.\n"
           "\n"
@@ -143,95 +146,14 @@ static int parse_args(int argc, char **argv, denoise_args *a) {
   return 0;
 }
 
-/* The renderer's channels, gathered into the interleaved buffers the
- * denoiser takes. All new (free_buffers). */
-typedef struct denoise_buffers {
-  float *color, *variance, *albedo, *normal, *depth, *out;
-} denoise_buffers;
-
-static void free_buffers(denoise_buffers *b) {
-  free(b->color);
-  free(b->variance);
-  free(b->albedo);
-  free(b->normal);
-  free(b->depth);
-  free(b->out);
-  memset(b, 0, sizeof *b);
-}
-
-/* Interleaves the k named planes into a new buffer of k floats per pixel.
- * Returns NULL (message printed) if a channel is missing or memory runs out. */
-static float *gather(const cv_image *img, const char *path, const char *const *names, int k) {
-  const float *planes[3];
-  for (int c = 0; c < k; c++) {
-    planes[c] = cv_image_channel_data(img, names[c]);
-    if (!planes[c]) {
-      fprintf(stderr, "%s: %s has no channel '%s' (need %s", cmd_name, path, names[c], names[0]);
-      for (int j = 1; j < k; j++) fprintf(stderr, ", %s", names[j]);
-      fprintf(stderr, "; is it a `converge render` output?)\n");
-      return NULL;
-    }
-  }
-  size_t n = (size_t)img->width * (size_t)img->height;
-  float *buf = malloc(n * (size_t)k * sizeof *buf);
-  if (!buf) {
-    fprintf(stderr, "%s: out of memory for a %dx%d image\n", cmd_name, img->width, img->height);
-    return NULL;
-  }
-  for (size_t i = 0; i < n; i++)
-    for (int c = 0; c < k; c++) buf[i * (size_t)k + (size_t)c] = planes[c][i];
-  return buf;
-}
-
 static const char *const rgb_names[] = {"R", "G", "B"};
 static const char *const noisy_names[] = {"noisy.R", "noisy.G", "noisy.B"};
-
-/* Fills b from img. Returns 0 or 1 (message printed). */
-static int load_buffers(const cv_image *img, const char *path, denoise_buffers *b) {
-  static const char *const variance_names[] = {"variance.R", "variance.G", "variance.B"};
-  static const char *const albedo_names[] = {"albedo.R", "albedo.G", "albedo.B"};
-  static const char *const normal_names[] = {"normal.X", "normal.Y", "normal.Z"};
-  static const char *const depth_names[] = {"depth.Z"};
-  /* A file this command wrote has the noisy colour in noisy.* and the
-   * denoised one in R,G,B; denoising it again must start from the noise. */
-  int has_noisy = cv_image_channel_data(img, "noisy.R") || cv_image_channel_data(img, "noisy.G") ||
-                  cv_image_channel_data(img, "noisy.B");
-  memset(b, 0, sizeof *b);
-  b->color = gather(img, path, has_noisy ? noisy_names : rgb_names, 3);
-  if (b->color) b->variance = gather(img, path, variance_names, 3);
-  if (b->variance) b->albedo = gather(img, path, albedo_names, 3);
-  if (b->albedo) b->normal = gather(img, path, normal_names, 3);
-  if (b->normal) b->depth = gather(img, path, depth_names, 1);
-  if (b->depth) {
-    size_t n = (size_t)img->width * (size_t)img->height;
-    b->out = malloc(n * 3 * sizeof *b->out);
-    if (!b->out)
-      fprintf(stderr, "%s: out of memory for a %dx%d image\n", cmd_name, img->width, img->height);
-  }
-  if (!b->out) {
-    free_buffers(b);
-    return 1;
-  }
-  /* The denoiser only says "not finite"; say where, since a file can hold
-   * anything. */
-  size_t n = (size_t)img->width * (size_t)img->height * 3;
-  for (size_t i = 0; i < n; i++)
-    if (!isfinite(b->color[i])) {
-      size_t p = i / 3;
-      fprintf(stderr, "%s: %s: channel %s is not finite at pixel (%zu, %zu)\n", cmd_name, path,
-              (has_noisy ? noisy_names : rgb_names)[i % 3], p % (size_t)img->width,
-              p / (size_t)img->width);
-      free_buffers(b);
-      return 1;
-    }
-  return 0;
-}
 
 /* The output image: every input channel except the colour ones, then the
  * noisy and the denoised colour; the input's attributes plus the
  * denoiser's. out is new on success. Returns 0 or 1 (message printed). */
 static int build_output(const cv_image *in, const denoise_args *a, const char *denoiser,
-                        const denoise_buffers *b, cv_image *out) {
+                        const cv_film *film, const float *denoised_color, cv_image *out) {
   if (cv_image_init(out, in->width, in->height)) return 1;
   size_t n = (size_t)in->width * (size_t)in->height;
   for (int i = 0; i < in->num_channels; i++) {
@@ -249,8 +171,8 @@ static int build_output(const cv_image *in, const denoise_args *a, const char *d
     float *denoised = cv_image_add_channel(out, rgb_names[c]);
     if (!noisy || !denoised) goto no_channel;
     for (size_t i = 0; i < n; i++) {
-      noisy[i] = b->color[i * 3 + (size_t)c];
-      denoised[i] = b->out[i * 3 + (size_t)c];
+      noisy[i] = film->color[i * 3 + (size_t)c];
+      denoised[i] = denoised_color[i * 3 + (size_t)c];
     }
   }
   for (int i = 0; i < in->num_attributes; i++)
@@ -314,20 +236,24 @@ int cv_cmd_denoise(int argc, char **argv) {
     cv_denoiser_release(d);
     return 1;
   }
-  denoise_buffers b;
-  if (load_buffers(&in, a.input, &b)) {
+  cv_film film;
+  float *denoised = NULL;
+  cv_error_clear(&err);
+  if (cv_film_from_image(&film, &in, a.input, &err)) {
+    fprintf(stderr, "%s: %s\n", cmd_name, cv_error_format(&err, buf, sizeof buf));
     cv_image_free(&in);
     cv_denoiser_release(d);
     return 1;
   }
-  cv_denoise_guides g = {
-      .width = in.width,
-      .height = in.height,
-      .variance = b.variance,
-      .albedo = b.albedo,
-      .normal = b.normal,
-      .depth = b.depth,
-  };
+  denoised = malloc(cv_film_pixels(&film) * 3 * sizeof *denoised);
+  if (!denoised) {
+    fprintf(stderr, "%s: out of memory for a %dx%d image\n", cmd_name, in.width, in.height);
+    cv_film_free(&film);
+    cv_image_free(&in);
+    cv_denoiser_release(d);
+    return 1;
+  }
+  cv_denoise_guides g = cv_denoise_guides_of_film(&film);
   double t1 = cv_now();
   cv_error_clear(&err);
   rc = cv_denoiser_commit(d, &g, &err);
@@ -335,14 +261,14 @@ int cv_cmd_denoise(int argc, char **argv) {
   if (rc) {
     fprintf(stderr, "%s: %s: %s\n", cmd_name, a.input, cv_error_format(&err, buf, sizeof buf));
   } else {
-    rc = cv_denoiser_execute(d, b.color, b.out);
+    rc = cv_denoiser_execute(d, film.color, denoised);
     if (rc)
       fprintf(stderr, "%s: %s: the %s denoiser failed: %s\n", cmd_name, a.input, name,
               cv_strerror(rc));
   }
   double t3 = cv_now();
   cv_image out;
-  if (rc == 0 && (rc = build_output(&in, &a, name, &b, &out)) == 0) {
+  if (rc == 0 && (rc = build_output(&in, &a, name, &film, denoised, &out)) == 0) {
     cv_error_clear(&err);
     rc = cv_exr_write(a.output, &out, &err);
     if (rc) fprintf(stderr, "%s: %s\n", cmd_name, cv_error_format(&err, buf, sizeof buf));
@@ -356,7 +282,8 @@ int cv_cmd_denoise(int argc, char **argv) {
             a.input, in.width, in.height, name, t1 - t0, t2 - t1, t3 - t2,
             mp > 0.0 ? (t3 - t1) * 1e3 / mp : 0.0, a.output);
   }
-  free_buffers(&b);
+  free(denoised);
+  cv_film_free(&film);
   cv_image_free(&in);
   cv_denoiser_release(d);
   return rc ? 1 : 0;

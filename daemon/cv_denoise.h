@@ -16,6 +16,7 @@
 #define CV_DENOISE_H
 
 #include "cv_error.h"
+#include "cv_film.h"
 
 #include <stddef.h>
 
@@ -31,6 +32,9 @@ typedef struct cv_denoise_guides {
   const float *normal_variance; /* 3/pixel, or NULL */
   const float *depth_variance;  /* 1/pixel, or NULL */
 } cv_denoise_guides;
+
+/* The guides of a film (borrowed pointers into it). */
+cv_denoise_guides cv_denoise_guides_of_film(const cv_film *f);
 
 typedef struct cv_denoiser cv_denoiser;
 

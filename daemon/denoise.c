@@ -33,8 +33,8 @@ int cv_denoiser_new(const char *name, cv_denoiser **out, cv_error *err) {
       break;
     }
   if (!impl)
-    return cv_error_set(err, CV_ENOTFOUND, NULL, 0, "no denoiser called '%s' (have: nlm, regression)",
-                        name);
+    return cv_error_set(err, CV_ENOTFOUND, NULL, 0,
+                        "no denoiser called '%s' (have: nlm, regression)", name);
   cv_denoiser *d = calloc(1, sizeof *d);
   if (!d) return cv_error_set(err, CV_ENOMEM, NULL, 0, "out of memory");
   d->impl = impl;
@@ -49,7 +49,9 @@ int cv_denoiser_new(const char *name, cv_denoiser **out, cv_error *err) {
 
 const char *cv_denoiser_name(const cv_denoiser *d) { return d->impl->name; }
 
-void cv_denoiser_set_threads(cv_denoiser *d, int threads) { d->threads = threads < 0 ? 0 : threads; }
+void cv_denoiser_set_threads(cv_denoiser *d, int threads) {
+  d->threads = threads < 0 ? 0 : threads;
+}
 
 int cv_denoiser_set_param(cv_denoiser *d, const char *name, double value, cv_error *err) {
   if (!name || !isfinite(value))
@@ -84,15 +86,19 @@ int cv_denoiser_commit(cv_denoiser *d, const cv_denoise_guides *g, cv_error *err
     size_t per_pixel;
     int nonneg;
   } checks[] = {
-      {"variance", g->variance, 3, 1},          {"albedo", g->albedo, 3, 0},
-      {"normal", g->normal, 3, 0},              {"depth", g->depth, 1, 0},
-      {"albedo variance", g->albedo_variance, 3, 1}, {"normal variance", g->normal_variance, 3, 1},
+      {"variance", g->variance, 3, 1},
+      {"albedo", g->albedo, 3, 0},
+      {"normal", g->normal, 3, 0},
+      {"depth", g->depth, 1, 0},
+      {"albedo variance", g->albedo_variance, 3, 1},
+      {"normal variance", g->normal_variance, 3, 1},
       {"depth variance", g->depth_variance, 1, 1},
   };
   for (size_t i = 0; i < sizeof checks / sizeof checks[0]; i++)
     if (checks[i].data && !all_finite(checks[i].data, n * checks[i].per_pixel, checks[i].nonneg))
       return cv_error_set(err, CV_EINVAL, NULL, 0, "denoiser: the %s guide has a %s value",
-                          checks[i].name, checks[i].nonneg ? "non-finite or negative" : "non-finite");
+                          checks[i].name,
+                          checks[i].nonneg ? "non-finite or negative" : "non-finite");
   int rc = d->impl->commit(d->state, g, cv__thread_count(d->threads), err);
   if (rc) return rc;
   d->width = g->width;
@@ -112,4 +118,19 @@ void cv_denoiser_release(cv_denoiser *d) {
   if (!d) return;
   d->impl->destroy(d->state);
   free(d);
+}
+
+cv_denoise_guides cv_denoise_guides_of_film(const cv_film *f) {
+  cv_denoise_guides g = {
+      .width = f->width,
+      .height = f->height,
+      .variance = f->variance,
+      .albedo = f->albedo,
+      .normal = f->normal,
+      .depth = f->depth,
+      .albedo_variance = f->albedo_variance,
+      .normal_variance = f->normal_variance,
+      .depth_variance = f->depth_variance,
+  };
+  return g;
 }

@@ -5,6 +5,7 @@
 #define CV_IMAGE_H
 
 #include "cv_error.h"
+#include "cv_film.h"
 #include "cv_moments.h"
 
 #include <stddef.h>
@@ -58,10 +59,33 @@ int cv_exr_write(const char *path, const cv_image *img, cv_error *err);
  * attributes. img is new on success (cv_image_free). */
 int cv_exr_read(const char *path, cv_image *img, cv_error *err);
 
-/* The renderer's channels from a moment buffer covering the whole image:
- * R,G,B (mean), variance.R/G/B (variance of the mean), albedo.R/G/B,
- * normal.X/Y/Z, depth.Z, spp.Y. img is new on success. */
+/* What a render adds beside a film's channels. */
+typedef struct cv_film_outputs {
+  const float *denoised; /* 3/pixel, or NULL: R,G,B become the denoised colour
+                            and the noisy mean moves to noisy.R/G/B */
+  const float *error;    /* 1/pixel, or NULL: error.Y, the estimated expected
+                            relative squared error of R,G,B */
+} cv_film_outputs;
+
+/* The renderer's EXR channels of a film: R,G,B, variance.R/G/B (variance of
+ * the mean of the noisy colour), albedo.R/G/B, normal.X/Y/Z, depth.Z,
+ * albedoVariance.R/G/B, normalVariance.X/Y/Z, depthVariance.Z (when the
+ * film has them), spp.Y, and noisy.R/G/B and error.Y from outputs (NULL:
+ * none). img is new on success. */
+int cv_image_from_film(cv_image *img, const cv_film *f, const cv_film_outputs *outputs,
+                       cv_error *err);
+
+/* The same for a moment buffer covering the whole image (a film made and
+ * dropped on the way). img is new on success. */
 int cv_image_from_moments(cv_image *img, const cv_moments *m, cv_error *err);
+
+/* A new film from an image with the renderer's channels: the noisy colour
+ * from noisy.R/G/B when present (a denoised file), else R,G,B; variance,
+ * albedo, normal and depth required; the feature variances used when all
+ * seven are present; spp.Y optional (0 = unknown). A non-finite colour, a
+ * negative or non-finite variance is CV_EPARSE naming the channel and the
+ * pixel; label names the file in messages (may be NULL). */
+int cv_film_from_image(cv_film *f, const cv_image *img, const char *label, cv_error *err);
 
 /* Reads a Radiance RGBE (.hdr) file into linear float RGB, 3 floats per
  * pixel, row 0 at the top. *rgb is new (free()). */

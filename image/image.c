@@ -1,5 +1,5 @@
 /* image.c: the cv_image container (named float32 planes and string
- * attributes) and the renderer's channel layout built from a moment buffer. */
+ * attributes). */
 #include "cv_image.h"
 
 #include <float.h>
@@ -71,80 +71,4 @@ void cv_image_free(cv_image *img) {
     free(img->channels[i].data);
   /* Zeroed, so a second free or a re-init is harmless. */
   memset(img, 0, sizeof *img);
-}
-
-/* EXR has no double channels; a double that overflows float must stay finite
- * so that readers' statistics (and our estimator) never see Inf. NaN cannot
- * come from accepted samples; should one appear it is written as 0. */
-static float saturate_float(double v) {
-  if (isnan(v)) return 0.0f;
-  if (v > FLT_MAX) return FLT_MAX;
-  if (v < -FLT_MAX) return -FLT_MAX;
-  return (float)v;
-}
-
-int cv_image_from_moments(cv_image *img, const cv_moments *m, cv_error *err) {
-  if (img) memset(img, 0, sizeof *img);
-  if (!img || !m || !m->pixels)
-    return cv_error_set(err, CV_EINVAL, NULL, 0, "image from moments: no moment buffer");
-  if (m->x0 != 0 || m->y0 != 0)
-    return cv_error_set(err, CV_EINVAL, NULL, 0,
-                        "image from moments: buffer starts at (%d, %d), not at (0, 0)", m->x0,
-                        m->y0);
-  if (cv_image_init(img, m->width, m->height) != CV_OK)
-    return cv_error_set(err, CV_EINVAL, NULL, 0, "image from moments: bad size %dx%d", m->width,
-                        m->height);
-
-  /* Channel name -> where its value comes from. */
-  enum { MEAN, VARIANCE, FEATURE, COUNT };
-  static const struct {
-    const char *name;
-    int kind, index;
-  } layout[] = {
-      {"R", MEAN, 0},
-      {"G", MEAN, 1},
-      {"B", MEAN, 2},
-      {"variance.R", VARIANCE, 0},
-      {"variance.G", VARIANCE, 1},
-      {"variance.B", VARIANCE, 2},
-      {"albedo.R", FEATURE, CV_FEATURE_ALBEDO + 0},
-      {"albedo.G", FEATURE, CV_FEATURE_ALBEDO + 1},
-      {"albedo.B", FEATURE, CV_FEATURE_ALBEDO + 2},
-      {"normal.X", FEATURE, CV_FEATURE_NORMAL + 0},
-      {"normal.Y", FEATURE, CV_FEATURE_NORMAL + 1},
-      {"normal.Z", FEATURE, CV_FEATURE_NORMAL + 2},
-      {"depth.Z", FEATURE, CV_FEATURE_DEPTH},
-      {"spp.Y", COUNT, 0},
-  };
-  size_t count = (size_t)m->width * (size_t)m->height;
-  for (size_t c = 0; c < sizeof layout / sizeof layout[0]; c++) {
-    float *plane = cv_image_add_channel(img, layout[c].name);
-    if (!plane) {
-      cv_image_free(img);
-      return cv_error_set(err, CV_ENOMEM, NULL, 0,
-                          "image from moments: no memory for channel %s (%dx%d)", layout[c].name,
-                          m->width, m->height);
-    }
-    int k = layout[c].index;
-    for (size_t i = 0; i < count; i++) {
-      const cv_pixel_moments *p = &m->pixels[i];
-      double v = 0.0;
-      switch (layout[c].kind) {
-        case MEAN:
-          v = p->mean[k];
-          break;
-        case VARIANCE:
-          v = cv_pixel_variance_of_mean(p, k);
-          break;
-        case FEATURE:
-          v = p->feature_mean[k];
-          break;
-        default:
-          v = (double)p->n;
-          break;
-      }
-      plane[i] = saturate_float(v);
-    }
-  }
-  return CV_OK;
 }

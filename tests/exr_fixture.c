@@ -7,6 +7,8 @@
  *   variance.R = 0.0625 i   variance.G = 0.03125 (7 - i)   variance.B = 1
  *   albedo = (0.125 i, 0.5, 0.25)   normal = i < 4 ? (1,0,0) : (0,0,-1)
  *   depth.Z = 1 + i      spp.Y = n
+ *   albedoVariance = (0.25 i, 0, 0.5)   normalVariance = (0.125, 0, 0.0625 (i mod 2))
+ *   depthVariance.Z = 0.5 i
  * All exact in float, so the readers' min, max and average are exact too. */
 #include "cv_image.h"
 
@@ -36,6 +38,9 @@ int main(int argc, char **argv) {
     p->feature_mean[CV_FEATURE_NORMAL + 1] = 0.0;
     p->feature_mean[CV_FEATURE_NORMAL + 2] = i < 4 ? 0.0 : -1.0;
     p->feature_mean[CV_FEATURE_DEPTH] = 1.0 + i;
+    /* Feature variances of the mean, stored as M2 = variance n (n-1) (exact). */
+    double fvar[CV_FEATURE_COUNT] = {0.25 * i, 0.0, 0.5, 0.125, 0.0, 0.0625 * (i % 2), 0.5 * i};
+    for (int k = 0; k < CV_FEATURE_COUNT; k++) p->feature_m2[k] = fvar[k] * nn;
   }
   cv_image img;
   cv_error err = {0};

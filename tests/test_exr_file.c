@@ -159,14 +159,36 @@ static void test_image_container(void) {
 }
 
 static const char *const layout[] = {
-    "R",        "G",        "B",        "variance.R", "variance.G", "variance.B", "albedo.R",
-    "albedo.G", "albedo.B", "normal.X", "normal.Y",   "normal.Z",   "depth.Z",    "spp.Y"};
+    "R",
+    "G",
+    "B",
+    "variance.R",
+    "variance.G",
+    "variance.B",
+    "albedo.R",
+    "albedo.G",
+    "albedo.B",
+    "normal.X",
+    "normal.Y",
+    "normal.Z",
+    "depth.Z",
+    "albedoVariance.R",
+    "albedoVariance.G",
+    "albedoVariance.B",
+    "normalVariance.X",
+    "normalVariance.Y",
+    "normalVariance.Z",
+    "depthVariance.Z",
+    "spp.Y",
+};
 #define LAYOUT_COUNT ((int)(sizeof layout / sizeof layout[0]))
 
 static double expected_value(const cv_pixel_moments *p, int c) {
   if (c < 3) return p->mean[c];
   if (c < 6) return cv_pixel_variance_of_mean(p, c - 3);
   if (c < 13) return p->feature_mean[c - 6];
+  /* The features' variances of the mean, like the colour's. */
+  if (c < 20) return p->n < 2 ? 0.0 : p->feature_m2[c - 13] / ((double)p->n * (double)(p->n - 1));
   return (double)p->n;
 }
 
@@ -237,6 +259,83 @@ static void test_from_moments(void) {
   cv_moments_free(&m);
   cv_error_clear(&err);
   ASSERT_EQ(cv_image_from_moments(&img, &m, &err), CV_EINVAL);
+}
+
+/* A film through the renderer's channels and back: the same values; what
+ * a render adds (denoised colour, error map) lands in R,G,B / noisy.* /
+ * error.Y, and reading it back takes the noisy colour again. */
+static void test_film_channels(void) {
+  cv_moments m;
+  ASSERT_OK(cv_moments_init(&m, 0, 0, 4, 3));
+  for (int i = 0; i < 12; i++)
+    for (int s = 0; s < 3; s++) {
+      double rgb[3] = {0.1 * i + s, 2.0 - s, 1e-3 * (i + 1) * (s + 1)};
+      double f[CV_FEATURE_COUNT] = {0.5, 0.2 * s, 0.1, 0, 0.6 * s, -0.8, 3.0 + i + s};
+      ASSERT_EQ(cv_pixel_add_sample(&m.pixels[i], rgb, f), 1);
+    }
+  cv_error err = {0};
+  cv_film film;
+  ASSERT_OK(cv_film_from_moments(&film, &m, &err));
+  cv_moments_free(&m);
+  float denoised[36], error[12];
+  for (int i = 0; i < 36; i++) denoised[i] = 0.5f + (float)i;
+  for (int i = 0; i < 12; i++) error[i] = 1e-3f * (float)i;
+  cv_film_outputs outputs = {denoised, error};
+  cv_image img;
+  ASSERT_OK(cv_image_from_film(&img, &film, &outputs, &err));
+  ASSERT_EQ(img.num_channels, LAYOUT_COUNT + 4);
+  ASSERT_TRUE(cv_image_channel_data(&img, "R")[5] == denoised[15]);
+  ASSERT_TRUE(cv_image_channel_data(&img, "noisy.G")[5] == film.color[16]);
+  ASSERT_TRUE(cv_image_channel_data(&img, "error.Y")[7] == error[7]);
+
+  cv_film back;
+  ASSERT_OK(cv_film_from_image(&back, &img, "x.exr", &err));
+  ASSERT_TRUE(back.albedo_variance && back.normal_variance && back.depth_variance);
+  ASSERT_TRUE(memcmp(back.color, film.color, 36 * sizeof(float)) == 0);
+  ASSERT_TRUE(memcmp(back.variance, film.variance, 36 * sizeof(float)) == 0);
+  ASSERT_TRUE(memcmp(back.normal_variance, film.normal_variance, 36 * sizeof(float)) == 0);
+  ASSERT_TRUE(memcmp(back.depth, film.depth, 12 * sizeof(float)) == 0);
+  ASSERT_TRUE(memcmp(back.spp, film.spp, 12 * sizeof(uint32_t)) == 0);
+  cv_film_free(&back);
+
+  /* Bad values are refused with the channel and the pixel. */
+  cv_image_channel_data(&img, "variance.G")[6] = -1.0f;
+  cv_error_clear(&err);
+  ASSERT_EQ(cv_film_from_image(&back, &img, "x.exr", &err), CV_EPARSE);
+  ASSERT_TRUE(strstr(err.message, "variance.G") && strstr(err.message, "(2, 1)"));
+  ASSERT_TRUE(back.color == NULL);
+  cv_image_channel_data(&img, "variance.G")[6] = 0.0f;
+  cv_image_channel_data(&img, "noisy.B")[0] = NAN;
+  cv_error_clear(&err);
+  ASSERT_EQ(cv_film_from_image(&back, &img, "x.exr", &err), CV_EPARSE);
+  ASSERT_TRUE(strstr(err.message, "noisy.B") && strstr(err.message, "not finite"));
+  cv_image_channel_data(&img, "noisy.B")[0] = 0.0f;
+  cv_image_channel_data(&img, "spp.Y")[3] = 2.5f;
+  cv_error_clear(&err);
+  ASSERT_EQ(cv_film_from_image(&back, &img, "x.exr", &err), CV_EPARSE);
+  ASSERT_TRUE(strstr(err.message, "spp.Y") != NULL);
+  cv_image_free(&img);
+
+  /* Without outputs and without feature variances (another renderer's
+   * file): R,G,B are the colour, the feature variances unknown; a missing
+   * required channel is named. */
+  free(film.albedo_variance);
+  free(film.normal_variance);
+  free(film.depth_variance);
+  film.albedo_variance = film.normal_variance = film.depth_variance = NULL;
+  ASSERT_OK(cv_image_from_film(&img, &film, NULL, &err));
+  ASSERT_EQ(img.num_channels, LAYOUT_COUNT - 7);
+  ASSERT_OK(cv_film_from_image(&back, &img, NULL, &err));
+  ASSERT_TRUE(back.albedo_variance == NULL && back.depth_variance == NULL);
+  ASSERT_TRUE(memcmp(back.color, film.color, 36 * sizeof(float)) == 0);
+  cv_film_free(&back);
+  snprintf(img.channels[9].name, sizeof img.channels[9].name, "renamed");
+  cv_error_clear(&err);
+  ASSERT_EQ(cv_film_from_image(&back, &img, "y.exr", &err), CV_EPARSE);
+  ASSERT_TRUE(strstr(err.message, "normal.X") != NULL);
+  ASSERT_TRUE(strcmp(err.source, "y.exr") == 0);
+  cv_image_free(&img);
+  cv_film_free(&film);
 }
 
 /* The test ramp: channel c at (x, y) of the data window; exact in HALF. */
@@ -505,6 +604,7 @@ int main(void) {
   test_image_container();
   test_roundtrip();
   test_from_moments();
+  test_film_channels();
   test_external_half();
   test_uint_tiled_and_offsets();
   test_corrupt_files();

@@ -21,8 +21,10 @@ command -v oiiotool >/dev/null 2>&1 || skip "oiiotool not installed (Debian pack
 tmp=$(mktemp -d "${TMPDIR:-/tmp}/cv_exr_readers.XXXXXX") || fail "mktemp"
 trap 'rm -rf "$tmp"' EXIT
 
-# The renderer's channels (image/image.c, cv_image_from_moments).
-CHANNELS="R G B variance.R variance.G variance.B albedo.R albedo.G albedo.B normal.X normal.Y normal.Z depth.Z spp.Y"
+# The renderer's channels (image/film_image.c, cv_image_from_film).
+CHANNELS="R G B variance.R variance.G variance.B albedo.R albedo.G albedo.B normal.X normal.Y normal.Z depth.Z
+albedoVariance.R albedoVariance.G albedoVariance.B normalVariance.X normalVariance.Y normalVariance.Z
+depthVariance.Z spp.Y"
 NCHANNELS=$(echo $CHANNELS | wc -w)
 
 # check_header FILE XMAX YMAX: exrheader lists every channel as 32-bit float,
@@ -76,6 +78,13 @@ normal.X 0 1 0.5
 normal.Y 0 0 0
 normal.Z -1 0 -0.5
 depth.Z 1 8 4.5
+albedoVariance.R 0 1.75 0.875
+albedoVariance.G 0 0 0
+albedoVariance.B 0.5 0.5 0.5
+normalVariance.X 0.125 0.125 0.125
+normalVariance.Y 0 0 0
+normalVariance.Z 0 0.0625 0.03125
+depthVariance.Z 0 3.5 1.75
 spp.Y 2 9 5.5"
 got=$(stats "$tmp/fixture.exr")
 [ "$(echo "$got" | wc -l)" -eq "$NCHANNELS" ] ||
