@@ -7,6 +7,7 @@
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 
 int cv__parse_int(const char *cmd, const char *name, const char *text, long long lo, long long hi,
                   long long *out) {
@@ -64,4 +65,24 @@ int cv__parse_vec3(const char *cmd, const char *name, const char *text, int allo
   }
   fprintf(stderr, "%s: %s must be three finite numbers X,Y,Z, got '%s'\n", cmd, name, text);
   return -1;
+}
+
+int cv__parse_name_value(const char *cmd, const char *flag, const char *text, char *name,
+                         size_t size, double *value) {
+  const char *eq = strchr(text, '=');
+  if (!eq || eq == text) {
+    fprintf(stderr, "%s: %s must be NAME=VALUE, got '%s'\n", cmd, flag, text);
+    return -1;
+  }
+  size_t len = (size_t)(eq - text);
+  if (len >= size) {
+    fprintf(stderr, "%s: %s name '%.*s' is too long (max %zu characters)\n", cmd, flag, (int)len,
+            text, size - 1);
+    return -1;
+  }
+  memcpy(name, text, len);
+  name[len] = '\0';
+  char label[128];
+  snprintf(label, sizeof label, "%s %s", flag, name);
+  return cv__parse_double(cmd, label, eq + 1, value);
 }

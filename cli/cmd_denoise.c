@@ -30,7 +30,7 @@ static void denoise_usage(FILE *out) {
           "and, if present, the feature variances albedoVariance.R/G/B,\n"
           "normalVariance.X/Y/Z and depthVariance.Z (they let the denoiser prefilter\n"
           "noisy features).\n"
-          "OUT.exr gets every input channel, noisy.R/G/B = the noisy colour,\n"
+          "OUT.exr gets every input channel but error.Y, noisy.R/G/B = the noisy colour,\n"
           "R,G,B = the denoised colour, and the attribute converge:denoiser.\n"
           "\n"
           "  -o, --output FILE      output OpenEXR file (required)\n"
@@ -60,26 +60,6 @@ typedef struct denoise_args {
 } denoise_args;
 
 enum { OPT_DENOISER = 256, OPT_THREADS, OPT_PARAM };
-
-/* Splits "NAME=VALUE" into p. Returns 0 or -1 (message printed). */
-static int parse_param(const char *text, denoise_param *p) {
-  const char *eq = strchr(text, '=');
-  if (!eq || eq == text) {
-    fprintf(stderr, "%s: --param must be NAME=VALUE, got '%s'\n", cmd_name, text);
-    return -1;
-  }
-  size_t len = (size_t)(eq - text);
-  if (len >= sizeof p->name) {
-    fprintf(stderr, "%s: --param name '%.*s' is too long (max %d characters)\n", cmd_name, (int)len,
-            text, MAX_PARAM_NAME - 1);
-    return -1;
-  }
-  memcpy(p->name, text, len);
-  p->name[len] = '\0';
-  char label[MAX_PARAM_NAME + 16];
-  snprintf(label, sizeof label, "--param %s", p->name);
-  return cv__parse_double(cmd_name, label, eq + 1, &p->value);
-}
 
 /* Returns 0 to go on, -1 after --help, or the exit code to stop with. */
 static int parse_args(int argc, char **argv, denoise_args *a) {
@@ -114,7 +94,9 @@ static int parse_args(int argc, char **argv, denoise_args *a) {
           fprintf(stderr, "%s: at most %d --param options\n", cmd_name, MAX_PARAMS);
           return 2;
         }
-        if (parse_param(optarg, &a->params[a->num_params])) return 2;
+        if (cv__parse_name_value(cmd_name, "--param", optarg, a->params[a->num_params].name,
+                                 MAX_PARAM_NAME, &a->params[a->num_params].value))
+          return 2;
         a->num_params++;
         break;
       case 'q':
@@ -161,7 +143,8 @@ static int build_output(const cv_image *in, const denoise_args *a, const char *d
     int colour = 0;
     for (int c = 0; c < 3; c++)
       if (strcmp(name, rgb_names[c]) == 0 || strcmp(name, noisy_names[c]) == 0) colour = 1;
-    if (colour) continue;
+    /* A render's error map describes its own denoised colour, not ours. */
+    if (colour || strcmp(name, "error.Y") == 0) continue;
     float *plane = cv_image_add_channel(out, name);
     if (!plane) goto no_channel;
     memcpy(plane, in->channels[i].data, n * sizeof *plane);

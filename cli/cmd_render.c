@@ -1,10 +1,15 @@
-/* cmd_render.c: `converge render`: load a scene, path-trace a fixed sample
- * count on this machine, write the moment buffers as a multi-channel EXR. */
+/* cmd_render.c: `converge render`: load a scene and path-trace it on this
+ * machine in passes (cv_pass_loop.h: the coordinator's job loop, driven
+ * in-process), to an error goal or a fixed sample count; every render ends
+ * with a denoise and an error estimate, written as a multi-channel EXR and
+ * a JSON report. */
 #include "args.h"
 #include "commands.h"
 #include "cv_image.h"
+#include "cv_pass_loop.h"
 #include "cv_render.h"
 #include "progress.h"
+#include "result.h"
 
 #include <getopt.h>
 #include <inttypes.h>
@@ -18,13 +23,22 @@
 
 static void render_usage(FILE *out) {
   fprintf(out,
-          "usage: converge render [SCENE] --spp N -o OUT.exr [options]\n"
+          "usage: converge render [SCENE] (--goal GOAL | --spp N) -o OUT.exr [options]\n"
           "\n"
           "SCENE is an .obj (with its .mtl, and an Embree .ecs beside it if any),\n"
           "a .gltf or .glb, or a built-in scene name (default: cornell-box).\n"
           "\n"
-          "  --spp N              samples per pixel (1..%u)\n"
-          "  -o, --output FILE    output OpenEXR file (required)\n"
+          "  --goal GOAL          render in passes until the denoised image's estimated\n"
+          "                       error meets GOAL: relmse=0.002 (mean relative MSE) or\n"
+          "                       p95=0.01 (95th percentile of the relative squared error)\n"
+          "  --spp N              samples per pixel (1..%u): a fixed count, or with\n"
+          "                       --goal the sample cap\n"
+          "  --max-seconds S      time cap for a goal render\n"
+          "  -o, --output FILE    output OpenEXR file (required); the JSON report goes\n"
+          "                       beside it (FILE.json)\n"
+          "  --json               the report on stdout instead of FILE.json\n"
+          "  --denoiser NAME      denoiser (default: the first of `converge denoise --help`)\n"
+          "  --param NAME=VALUE   denoiser.NAME or estimator.NAME, repeatable\n"
           "  --width W, --height H  image size (default 512 x 512, max %d)\n"
           "  --seed S             random seed (default 1); same seed, same image\n"
           "  --max-depth D        path vertices, camera hit = 1 (default 8)\n"
@@ -78,7 +92,15 @@ enum {
   OPT_FOV,
   OPT_ENV,
   OPT_STRATEGY,
+  OPT_GOAL,
+  OPT_MAX_SECONDS,
+  OPT_JSON,
+  OPT_DENOISER,
+  OPT_PARAM,
 };
+
+#define MAX_PARAMS 32
+#define MAX_PARAM_NAME 64
 
 typedef struct render_args {
   const char *scene;
@@ -86,8 +108,15 @@ typedef struct render_args {
   long long spp;
   cv_render_settings settings;
   cv_scene_options scene_options;
-  int has_pos, has_target, has_up, has_fov, quiet;
+  int has_pos, has_target, has_up, has_fov, quiet, json;
   float pos[3], target[3], up[3], fov;
+  int has_goal;
+  cv_goal goal;
+  double max_seconds;
+  const char *denoiser;
+  int num_params;
+  char param_names[MAX_PARAMS][MAX_PARAM_NAME];
+  double param_values[MAX_PARAMS];
 } render_args;
 
 /* Returns 0, or the exit code to stop with. */
@@ -107,6 +136,11 @@ static int parse_args(int argc, char **argv, render_args *a) {
       {"fov", required_argument, 0, OPT_FOV},
       {"env", required_argument, 0, OPT_ENV},
       {"strategy", required_argument, 0, OPT_STRATEGY},
+      {"goal", required_argument, 0, OPT_GOAL},
+      {"max-seconds", required_argument, 0, OPT_MAX_SECONDS},
+      {"json", no_argument, 0, OPT_JSON},
+      {"denoiser", required_argument, 0, OPT_DENOISER},
+      {"param", required_argument, 0, OPT_PARAM},
       {"quiet", no_argument, 0, 'q'},
       {"help", no_argument, 0, 'h'},
       {0, 0, 0, 0},
@@ -188,6 +222,38 @@ static int parse_args(int argc, char **argv, render_args *a) {
           return 2;
         }
         break;
+      case OPT_GOAL: {
+        cv_error err = {0};
+        if (cv_goal_parse(optarg, &a->goal, &err)) {
+          fprintf(stderr, "converge render: --goal: %s\n", err.message);
+          return 2;
+        }
+        a->has_goal = 1;
+        break;
+      }
+      case OPT_MAX_SECONDS:
+        if (cv__parse_double(cmd_name, "--max-seconds", optarg, &a->max_seconds)) return 2;
+        if (!(a->max_seconds > 0.0)) {
+          fprintf(stderr, "converge render: --max-seconds must be positive, got '%s'\n", optarg);
+          return 2;
+        }
+        break;
+      case OPT_JSON:
+        a->json = 1;
+        break;
+      case OPT_DENOISER:
+        a->denoiser = optarg;
+        break;
+      case OPT_PARAM:
+        if (a->num_params >= MAX_PARAMS) {
+          fprintf(stderr, "%s: at most %d --param options\n", cmd_name, MAX_PARAMS);
+          return 2;
+        }
+        if (cv__parse_name_value(cmd_name, "--param", optarg, a->param_names[a->num_params],
+                                 MAX_PARAM_NAME, &a->param_values[a->num_params]))
+          return 2;
+        a->num_params++;
+        break;
       case 'q':
         a->quiet = 1;
         break;
@@ -206,10 +272,18 @@ static int parse_args(int argc, char **argv, render_args *a) {
             argv[optind]);
     return 2;
   }
-  if (a->spp == 0) {
-    fprintf(stderr, "converge render: --spp N is required\n");
+  if (a->spp == 0 && !a->has_goal) {
+    fprintf(stderr, "converge render: --goal GOAL or --spp N is required\n");
     return 2;
   }
+  if (a->max_seconds > 0.0 && !a->has_goal) {
+    fprintf(stderr,
+            "converge render: --max-seconds needs --goal (a fixed --spp has no time cap)\n");
+    return 2;
+  }
+  if (!a->has_goal) a->goal.metric = CV_GOAL_SPP;
+  a->goal.max_spp = (uint32_t)a->spp;
+  a->goal.max_seconds = a->max_seconds;
   if (!a->output) {
     fprintf(stderr, "converge render: -o OUT.exr is required\n");
     return 2;
@@ -235,27 +309,49 @@ static int apply_camera_flags(cv_scene *scene, const render_args *a) {
   return 0;
 }
 
-static int write_output(const render_args *a, const cv_moments *m, const char *scene_name) {
-  cv_image img;
-  cv_error err = {0};
-  char buf[CV_ERROR_MESSAGE_MAX + 300];
-  int rc = cv_image_from_moments(&img, m, &err);
-  if (rc == CV_OK) {
-    char value[64];
-    cv_image_set_attribute(&img, "converge:scene", scene_name);
-    snprintf(value, sizeof value, "%lld", a->spp);
-    cv_image_set_attribute(&img, "converge:spp", value);
-    snprintf(value, sizeof value, "%" PRIu64, a->settings.seed);
-    cv_image_set_attribute(&img, "converge:seed", value);
-    snprintf(value, sizeof value, "%d", a->settings.max_depth);
-    cv_image_set_attribute(&img, "converge:max_depth", value);
-    snprintf(value, sizeof value, "%" PRIu64, cv_moments_rejected(m));
-    cv_image_set_attribute(&img, "converge:rejected_samples", value);
-    rc = cv_exr_write(a->output, &img, &err);
-    cv_image_free(&img);
-  }
-  if (rc) fprintf(stderr, "converge render: %s\n", cv_error_format(&err, buf, sizeof buf));
+/* The EXR's own attributes beside the estimate's. */
+static int render_attributes(const render_args *a, const cv_pass_loop *loop, const cv_moments *m,
+                             const char *scene_name, cv_image *attrs) {
+  char value[256];
+  const cv_pass_record *h;
+  size_t n = cv_pass_loop_history(loop, &h);
+  int rc = cv_image_init(attrs, 1, 1);
+  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:scene", scene_name);
+  snprintf(value, sizeof value, "%u", n ? h[n - 1].spp : 0);
+  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:spp", value);
+  snprintf(value, sizeof value, "%" PRIu64, a->settings.seed);
+  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:seed", value);
+  snprintf(value, sizeof value, "%d", a->settings.max_depth);
+  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:max_depth", value);
+  snprintf(value, sizeof value, "%" PRIu64, cv_moments_rejected(m));
+  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:rejected_samples", value);
+  cv_goal_format(cv_pass_loop_goal(loop), value, sizeof value);
+  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:goal", value);
+  if (rc == CV_OK)
+    rc = cv_image_set_attribute(attrs, "converge:stop_reason",
+                                cv_stop_reason_name(cv_pass_loop_stop_reason(loop)));
   return rc;
+}
+
+/* One line per pass: samples, time, the estimate and what is left. */
+static void print_pass(const cv_pass_loop *loop) {
+  const cv_pass_record *h;
+  size_t n = cv_pass_loop_history(loop, &h);
+  if (!n) return;
+  const cv_pass_record *r = &h[n - 1];
+  const cv_goal *g = cv_pass_loop_goal(loop);
+  char left[64] = "";
+  if (g->metric != CV_GOAL_SPP && cv_pass_loop_stop_reason(loop) == CV_STOP_RUNNING &&
+      r->predicted_spp)
+    snprintf(left, sizeof left, ", goal predicted at %u spp", r->predicted_spp);
+  const char *name = g->metric == CV_GOAL_PERCENTILE ? "p" : "relMSE";
+  char pct[16] = "";
+  if (g->metric == CV_GOAL_PERCENTILE) snprintf(pct, sizeof pct, "%g", 100.0 * g->p);
+  fprintf(stderr,
+          "converge: pass %zu: %u spp, %.2f s (render %.2f, denoise %.2f, estimate %.2f): "
+          "%s%s %.3e +- %.1e%s\n",
+          n, r->spp, r->seconds, r->render_seconds, r->denoise_seconds, r->estimate_seconds, name,
+          pct, r->goal_value, r->goal_se, left);
 }
 
 int cv_cmd_render(int argc, char **argv) {
@@ -264,16 +360,42 @@ int cv_cmd_render(int argc, char **argv) {
   if (rc) return rc < 0 ? 0 : rc;
   const char *scene_name = a.scene ? a.scene : "cornell-box";
 
-  double t0 = cv_now();
-  cv_scene *scene = NULL;
   cv_error err = {0};
   char buf[CV_ERROR_MESSAGE_MAX + 300];
+  cv_pass_loop_config cfg = {
+      .width = a.settings.width,
+      .height = a.settings.height,
+      .goal = a.goal,
+      .denoiser = a.denoiser,
+      .threads = a.settings.threads,
+  };
+  cv_pass_loop *loop = NULL;
+  /* Usage errors (denoiser, parameters) before the scene loads. */
+  if (cv_pass_loop_new(&cfg, &loop, &err)) {
+    fprintf(stderr, "converge render: %s\n", cv_error_format(&err, buf, sizeof buf));
+    return err.code == CV_ENOMEM ? 1 : 2;
+  }
+  for (int i = 0; i < a.num_params; i++) {
+    cv_error_clear(&err);
+    if (cv_pass_loop_set_param(loop, a.param_names[i], a.param_values[i], &err)) {
+      fprintf(stderr, "converge render: --param %s=%g: %s\n", a.param_names[i], a.param_values[i],
+              cv_error_format(&err, buf, sizeof buf));
+      cv_pass_loop_release(loop);
+      return 2;
+    }
+  }
+
+  double t0 = cv_now();
+  cv_scene *scene = NULL;
+  cv_error_clear(&err);
   if (cv_scene_load(scene_name, &a.scene_options, &scene, &err)) {
     fprintf(stderr, "converge render: %s\n", cv_error_format(&err, buf, sizeof buf));
+    cv_pass_loop_release(loop);
     return 1;
   }
   if (apply_camera_flags(scene, &a)) {
     cv_scene_free(scene);
+    cv_pass_loop_release(loop);
     return 2;
   }
   double t1 = cv_now();
@@ -282,29 +404,67 @@ int cv_cmd_render(int argc, char **argv) {
     fprintf(stderr, "converge render: cannot allocate a %dx%d image\n", a.settings.width,
             a.settings.height);
     cv_scene_free(scene);
+    cv_pass_loop_release(loop);
     return 1;
   }
-  cv_progress progress;
-  cv_progress_start(&progress, "render");
-  if (a.quiet) progress.enabled = 0;
-  rc = cv_render_image(scene, &a.settings, 0, (uint32_t)a.spp, &m,
-                       progress.enabled ? cv_progress_update_cb : NULL, &progress);
-  cv_progress_finish(&progress);
-  double t2 = cv_now();
+  /* The passes add their samples to one buffer in sample order, so the
+   * image is bit-identical to a single render of the same count. */
+  double render_seconds = 0.0;
+  uint32_t begin, end;
+  while (rc == CV_OK && cv_pass_loop_next(loop, &begin, &end)) {
+    cv_progress progress;
+    cv_progress_start(&progress, "render");
+    if (a.quiet) progress.enabled = 0;
+    double r0 = cv_now();
+    rc = cv_render_image(scene, &a.settings, begin, end, &m,
+                         progress.enabled ? cv_progress_update_cb : NULL, &progress);
+    cv_progress_finish(&progress);
+    double pass_seconds = cv_now() - r0;
+    render_seconds += pass_seconds;
+    if (rc) {
+      fprintf(stderr, "converge render: rendering failed: %s\n", cv_strerror(rc));
+      break;
+    }
+    cv_error_clear(&err);
+    rc = cv_pass_loop_finish(loop, &m, pass_seconds, &err);
+    if (rc)
+      fprintf(stderr, "converge render: %s\n", cv_error_format(&err, buf, sizeof buf));
+    else if (!a.quiet)
+      print_pass(loop);
+  }
+  cv_image attrs;
+  memset(&attrs, 0, sizeof attrs);
+  if (rc == CV_OK && render_attributes(&a, loop, &m, scene_name, &attrs)) {
+    fprintf(stderr, "converge render: too many or too long attributes\n");
+    rc = 1;
+  }
   if (rc == CV_OK)
-    rc = write_output(&a, &m, scene_name);
-  else
-    fprintf(stderr, "converge render: rendering failed: %s\n", cv_strerror(rc));
+    rc = cv__write_result_exr(cmd_name, a.output, cv_pass_loop_film(loop),
+                              cv_pass_loop_analysis(loop), &attrs);
+  cv_image_free(&attrs);
+  if (rc == CV_OK) {
+    char *report_path = a.json ? NULL : cv__report_path_for(a.output);
+    json_t *report = cv_report_job(loop);
+    if (report) json_object_set_new(report, "scene", json_string(scene_name));
+    rc = (!a.json && !report_path) ? 1 : cv__write_report(cmd_name, report_path, report);
+    free(report_path);
+  }
   if (rc == CV_OK && !a.quiet) {
-    double samples = (double)a.settings.width * a.settings.height * (double)a.spp;
-    double seconds = t2 - t1;
+    const cv_pass_record *h;
+    size_t n = cv_pass_loop_history(loop, &h);
+    uint32_t spp = n ? h[n - 1].spp : 0;
+    double samples = (double)a.settings.width * a.settings.height * (double)spp;
+    cv__format_estimate(cv_analysis_estimator(cv_pass_loop_analysis(loop)), buf, sizeof buf);
     fprintf(stderr,
-            "converge: %s %dx%d, %lld spp: load %.3f s, render %.3f s (%.3f Msamples/s), "
-            "%" PRIu64 " non-finite samples rejected; wrote %s\n",
-            scene_name, a.settings.width, a.settings.height, a.spp, t1 - t0, seconds,
-            seconds > 0.0 ? samples / seconds * 1e-6 : 0.0, cv_moments_rejected(&m), a.output);
+            "converge: %s %dx%d, %u spp in %zu pass%s (%s): load %.3f s, render %.3f s "
+            "(%.3f Msamples/s), %" PRIu64 " non-finite samples rejected; %s; wrote %s\n",
+            scene_name, a.settings.width, a.settings.height, spp, n, n == 1 ? "" : "es",
+            cv_stop_reason_name(cv_pass_loop_stop_reason(loop)), t1 - t0, render_seconds,
+            render_seconds > 0.0 ? samples / render_seconds * 1e-6 : 0.0, cv_moments_rejected(&m),
+            buf, a.output);
   }
   cv_moments_free(&m);
   cv_scene_free(scene);
+  cv_pass_loop_release(loop);
   return rc ? 1 : 0;
 }

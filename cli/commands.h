@@ -6,5 +6,6 @@
 
 int cv_cmd_render(int argc, char **argv);
 int cv_cmd_denoise(int argc, char **argv);
+int cv_cmd_estimate(int argc, char **argv);
 
 #endif

@@ -12,6 +12,7 @@ static void usage(FILE *out) {
           "  render [SCENE]   path-trace SCENE (.obj, .gltf, .glb or a built-in name;\n"
           "                   default cornell-box) into a multi-channel OpenEXR file\n"
           "  denoise IN.exr   denoise a rendered EXR (-o OUT.exr; --denoiser NAME)\n"
+          "  estimate IN.exr  estimate the error of its denoised image (-o OUT.exr)\n"
           "\n"
           "`converge <command> --help` describes a command's options.\n");
 }
@@ -28,6 +29,7 @@ int main(int argc, char **argv) {
   }
   if (strcmp(argv[1], "render") == 0) return cv_cmd_render(argc - 1, argv + 1);
   if (strcmp(argv[1], "denoise") == 0) return cv_cmd_denoise(argc - 1, argv + 1);
+  if (strcmp(argv[1], "estimate") == 0) return cv_cmd_estimate(argc - 1, argv + 1);
   fprintf(stderr, "converge: unknown command '%s' (try `converge --help`)\n", argv[1]);
   return 2;
 }

@@ -1,4 +1,5 @@
-# cli: the `converge` command (render, denoise now; submit/wait/fetch with the farm).
+# cli: the `converge` command (render, denoise, estimate now; submit/wait/fetch with the farm).
 converge_exe = executable('converge',
-  'converge.c', 'args.c', 'cmd_render.c', 'cmd_denoise.c', 'progress.c',
-  dependencies: [render_dep, image_dep, denoise_dep], install: true)
+  'converge.c', 'args.c', 'cmd_render.c', 'cmd_denoise.c', 'cmd_estimate.c', 'result.c',
+  'progress.c',
+  dependencies: [render_dep, image_dep, denoise_dep, estimate_dep], install: true)

@@ -9,3 +9,21 @@ denoise_lib = static_library('cv_denoise',
   dependencies: [proto_dep, threads_dep, m_dep])
 denoise_dep = declare_dependency(link_with: denoise_lib, include_directories: daemon_inc,
   dependencies: [proto_dep, threads_dep, m_dep])
+
+# The error estimator's numerics: the noncentral chi-squared distribution
+# with one degree of freedom, and the image's mixture of them.
+ncx2_lib = static_library('cv_ncx2', 'ncx2.c', 'mixture.c',
+  include_directories: daemon_inc,
+  dependencies: [proto_dep, m_dep])
+ncx2_dep = declare_dependency(link_with: ncx2_lib, include_directories: daemon_inc,
+  dependencies: [proto_dep, m_dep])
+
+# The error estimator of the denoised image (cv_estimate.h): probes through
+# a denoiser, the kd-tree, the chi-squared model.
+# The pass loop (goal, plan, analyse, decide) and its JSON report sit on top.
+estimate_lib = static_library('cv_estimate', 'estimate.c', 'kdtree.c', 'analysis.c',
+  'goal.c', 'pass_loop.c', 'report.c',
+  include_directories: daemon_inc,
+  dependencies: [denoise_dep, ncx2_dep, jansson_dep, m_dep])
+estimate_dep = declare_dependency(link_with: estimate_lib, include_directories: daemon_inc,
+  dependencies: [denoise_dep, ncx2_dep, jansson_dep, m_dep])

@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # test_cli_denoise.sh: `converge denoise` end to end, for every denoiser
 # `converge denoise --help` lists: a tiny render denoised, the output holds
-# every input channel unchanged, noisy.R/G/B = the input colour, R,G,B the
-# denoised colour (finite, not the input), the converge:denoiser attribute;
+# every input channel unchanged (but error.Y, which described the render's
+# own denoised colour), noisy.R/G/B = the input's noisy colour (a render
+# writes it to noisy.*), R,G,B the denoised colour (finite, not the noisy
+# input), the converge:denoiser attribute;
 # denoising the output again starts from noisy.*; thread counts agree to
 # the bit. Then bad input and bad usage: exit 1 / 2 with a message naming
 # the culprit, no crash, no output file left behind. Reads files with
@@ -31,8 +33,10 @@ channels() {
 "$converge" render --spp 8 --width 32 --height 24 -q -o "$tmp/x.exr" 2>"$tmp/err" ||
   { echo "FAIL: the input render failed: $(head -c 300 "$tmp/err")"; exit 1; }
 input_channels=$(channels "$tmp/x.exr")
-expected_channels=$(printf '%s\nnoisy.R\nnoisy.G\nnoisy.B\n' "$input_channels" | sort)
-others=$(echo "$input_channels" | grep -vxE 'R|G|B' | paste -sd, -)
+echo "$input_channels" | grep -qx noisy.R || fail "the render has no noisy.R/G/B"
+expected_channels=$(echo "$input_channels" | grep -vx error.Y)
+others=$(echo "$input_channels" | grep -vxE 'R|G|B|noisy\.[RGB]|error\.Y' | paste -sd, -)
+noisy=noisy.R,noisy.G,noisy.B
 [ -n "$others" ] || fail "the render has no channels besides R,G,B"
 
 denoisers=$("$converge" denoise --help | sed -n 's/^denoisers: *//p')
@@ -53,18 +57,18 @@ for d in $denoisers; do
     fail "[$d] no converge:denoiser = \"$d\" attribute"
   exrheader "$out" | grep -qF 'converge:scene (type string): "cornell-box"' ||
     fail "[$d] the input's converge:scene attribute was dropped"
-  same "$tmp/x.exr" R,G,B "$out" noisy.R,noisy.G,noisy.B ||
-    fail "[$d] noisy.R/G/B differ from the input's R,G,B: $(tail -n 4 "$tmp/diff")"
+  same "$tmp/x.exr" $noisy "$out" $noisy ||
+    fail "[$d] noisy.R/G/B differ from the input's: $(tail -n 4 "$tmp/diff")"
   same "$tmp/x.exr" "$others" "$out" "$others" ||
     fail "[$d] channels $others changed: $(tail -n 4 "$tmp/diff")"
-  same "$tmp/x.exr" R,G,B "$out" R,G,B && fail "[$d] R,G,B are the noisy input unchanged"
+  same "$tmp/x.exr" $noisy "$out" R,G,B && fail "[$d] R,G,B are the noisy input unchanged"
   stats=$(oiiotool "$out" --ch R,G,B --printstats 2>&1)
   echo "$stats" | grep -qE 'FiniteCount: 768 768 768' ||
     fail "[$d] R,G,B are not all finite: $(echo "$stats" | grep -E 'NanCount|InfCount')"
 
   # Denoising the output again starts from noisy.*: same noisy, same result.
   if "$converge" denoise "$out" -o "$tmp/$d-again.exr" --denoiser "$d" -q 2>"$tmp/err"; then
-    same "$tmp/x.exr" R,G,B "$tmp/$d-again.exr" noisy.R,noisy.G,noisy.B ||
+    same "$tmp/x.exr" $noisy "$tmp/$d-again.exr" $noisy ||
       fail "[$d] denoising a denoised file lost the noisy colour"
     same "$out" R,G,B "$tmp/$d-again.exr" R,G,B ||
       fail "[$d] denoising a denoised file did not start from noisy.*: $(tail -n 4 "$tmp/diff")"

@@ -100,6 +100,9 @@ done || exit 1
 echo "fixture: exrheader and oiiotool agree with the known values"
 
 # --- 2. A real render --------------------------------------------------------
+# A render adds the noisy colour and the error map to the channels above.
+CHANNELS="$CHANNELS noisy.R noisy.G noisy.B error.Y"
+NCHANNELS=$(echo $CHANNELS | wc -w)
 [ -n "${CV_CONVERGE:-}" ] && [ -x "$CV_CONVERGE" ] ||
   fail "no converge CLI at '${CV_CONVERGE:-}'"
 out=$("$CV_CONVERGE" render --spp 4 --width 32 --height 24 -o "$tmp/x.exr" 2>&1)

@@ -1,0 +1,147 @@
+/* kdtree.c: the estimator's blocks (METHOD.md 4 and 8.4). Per-pixel SURE is
+ * far too noisy to use alone and one global block gets the tails wrong, so
+ * the image is cut into rectangles that are as large as the data allow:
+ * big regions are always split, smaller ones only where the two halves'
+ * mean relative SURE differ significantly.
+ *
+ * The statistics are summed directly over each region's pixels (each tree
+ * level reads every pixel once: O(N log N)) rather than from summed-area
+ * tables, whose differences lose the small sums of a dark block next to a
+ * bright one. */
+#include "estimate_internal.h"
+
+#include "cv_error.h"
+
+#include <math.h>
+#include <stdlib.h>
+
+typedef struct sums {
+  size_t n;
+  double s, ss, v; /* sum of rel SURE, of its square, of rel var */
+} sums;
+
+static sums region_sums(const cv__entries *e, int x0, int y0, int x1, int y1) {
+  sums r = {0, 0.0, 0.0, 0.0};
+  for (int y = y0; y < y1; y++) {
+    size_t row = (size_t)y * (size_t)e->width;
+    for (int x = x0; x < x1; x++) {
+      size_t j = 3 * (row + (size_t)x);
+      for (int c = 0; c < 3; c++) {
+        if (e->outlier[j + c]) continue;
+        double s = e->rel_sure[j + c];
+        r.n++;
+        r.s += s;
+        r.ss += s * s;
+        r.v += e->rel_var[j + c];
+      }
+    }
+  }
+  return r;
+}
+
+static double mean_of(const sums *r) { return r->n ? r->s / (double)r->n : 0.0; }
+
+/* Squared standard error of the mean, from the entries' own spread. */
+static double se2_of(const sums *r) {
+  if (r->n < 2) return 0.0;
+  double m = mean_of(r);
+  double var = (r->ss - (double)r->n * m * m) / (double)(r->n - 1);
+  return var > 0.0 ? var / (double)r->n : 0.0;
+}
+
+typedef struct region {
+  int x0, y0, x1, y1;
+} region;
+
+typedef struct builder {
+  const cv__entries *e;
+  const cv__kdtree_params *p;
+  cv__block *blocks;
+  size_t count, capacity;
+  region *stack;
+  size_t depth, stack_capacity;
+} builder;
+
+static int push_region(builder *b, region r) {
+  if (b->depth == b->stack_capacity) {
+    size_t cap = b->stack_capacity ? 2 * b->stack_capacity : 64;
+    region *s = realloc(b->stack, cap * sizeof *s);
+    if (!s) return CV_ENOMEM;
+    b->stack = s;
+    b->stack_capacity = cap;
+  }
+  b->stack[b->depth++] = r;
+  return CV_OK;
+}
+
+static int add_leaf(builder *b, region r, const sums *s) {
+  if (b->count == b->capacity) {
+    size_t cap = b->capacity ? 2 * b->capacity : 64;
+    cv__block *nb = realloc(b->blocks, cap * sizeof *nb);
+    if (!nb) return CV_ENOMEM;
+    b->blocks = nb;
+    b->capacity = cap;
+  }
+  cv__block *k = &b->blocks[b->count++];
+  k->x0 = r.x0;
+  k->y0 = r.y0;
+  k->x1 = r.x1;
+  k->y1 = r.y1;
+  k->count = s->n;
+  k->mean_sure = mean_of(s);
+  k->mean_var = s->n ? s->v / (double)s->n : 0.0;
+  k->se_sure = sqrt(se2_of(s));
+  return CV_OK;
+}
+
+/* Decides one region: pushes its halves, or records it as a leaf. */
+static int visit(builder *b, region r) {
+  int w = r.x1 - r.x0, h = r.y1 - r.y0;
+  size_t pixels = (size_t)w * (size_t)h;
+  region a = r, c = r;
+  if (w >= h) {
+    a.x1 = c.x0 = r.x0 + w / 2;
+  } else {
+    a.y1 = c.y0 = r.y0 + h / 2;
+  }
+  size_t pa = (size_t)(a.x1 - a.x0) * (size_t)(a.y1 - a.y0);
+  size_t pc = pixels - pa;
+  int can_split = pa >= b->p->min_leaf && pc >= b->p->min_leaf;
+  if (can_split && pixels > b->p->always_split) {
+    int rc = push_region(b, a);
+    return rc ? rc : push_region(b, c);
+  }
+  const cv__entries *e = b->e;
+  if (can_split) {
+    sums sa = region_sums(e, a.x0, a.y0, a.x1, a.y1);
+    sums sc = region_sums(e, c.x0, c.y0, c.x1, c.y1);
+    double se2 = se2_of(&sa) + se2_of(&sc);
+    double diff = fabs(mean_of(&sa) - mean_of(&sc));
+    /* With no spread at all (e.g. zero variance everywhere) any difference
+     * is significant, and none is not. */
+    int differ = sa.n && sc.n && (se2 > 0.0 ? diff > b->p->split_z * sqrt(se2) : diff > 0.0);
+    if (differ) {
+      int rc = push_region(b, a);
+      return rc ? rc : push_region(b, c);
+    }
+    sums all = {sa.n + sc.n, sa.s + sc.s, sa.ss + sc.ss, sa.v + sc.v};
+    return add_leaf(b, r, &all);
+  }
+  sums all = region_sums(e, r.x0, r.y0, r.x1, r.y1);
+  return add_leaf(b, r, &all);
+}
+
+int cv__kdtree_blocks(const cv__entries *entries, const cv__kdtree_params *params,
+                      cv__block **blocks, size_t *count) {
+  builder b = {entries, params, NULL, 0, 0, NULL, 0, 0};
+  int rc = push_region(&b, (region){0, 0, entries->width, entries->height});
+  while (rc == CV_OK && b.depth > 0) rc = visit(&b, b.stack[--b.depth]);
+  free(b.stack);
+  if (rc) {
+    free(b.blocks);
+    return rc;
+  }
+  *blocks = b.blocks;
+  *count = b.count;
+  return CV_OK;
+}

@@ -1,0 +1,546 @@
+/* reference_scenes.c: the accuracy tests' scene table, the reference key,
+ * and the committed / cached / rendered references (reference_scenes.h). */
+#include "reference_scenes.h"
+
+#include "cv_film.h"
+#include "cv_image.h"
+
+#include <dirent.h>
+#include <errno.h>
+#include <inttypes.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <time.h>
+#include <unistd.h>
+
+#define SIDE CV_TEST_REFERENCE_SIDE
+#define KEY_ATTRIBUTE "converge:reference_key"
+/* Bump when the meaning of a reference changes in a way the hashed inputs
+ * do not show (what is stored, how the key is made). */
+#define KEY_VERSION "converge test reference v1"
+
+/* The OBJ Cornell boxes have no camera: look along -Z at the box centre
+ * (y = 1.0 for the original, whose box is 1.99 high; 0.8 for the sphere
+ * variant, 1.59 high), as the other Cornell boxes frame it. The same views
+ * as bench/bench_denoise.c, so figures there and here are comparable. */
+#define VIEW(py, ty) \
+  1, {0.0f, py, 3.2f}, {0.0f, ty, 0.0f}, { 0.0f, 1.0f, 0.0f }
+#define OWN_VIEW \
+  0, {0}, {0}, { 0 }
+// clang-format off
+static const cv_test_ref_scene scenes[] = {
+    /* name, path, builtin, camera index, view, fov, reference spp */
+    {"cornell-box", "cornell-box", 1, 0, OWN_VIEW, 0.0f, 8192},
+    {"cornell-original", "cornell-original/CornellBox-Original.obj", 0, 0, VIEW(1.0f, 1.0f), 39.3f, 8192},
+    {"cornell-sphere", "cornell-sphere/CornellBox-Sphere.obj", 0, 0, VIEW(0.8f, 0.8f), 39.3f, 4096},
+    {"embree-cornell-box", "embree-cornell-box/cornell_box.obj", 0, 0, OWN_VIEW, 39.3f, 4096},
+    {"cornell-box-emissive-gltf", "cornell-box-emissive-gltf/CornellBox.glb", 0, 0, OWN_VIEW, 0.0f, 8192},
+    {"toy-car", "toy-car/glTF/ToyCar.gltf", 0, 2, OWN_VIEW, 0.0f, 4096},
+    {"lights-punctual-lamp", "lights-punctual-lamp/glTF/LightsPunctualLamp.gltf", 0, 0, OWN_VIEW, 0.0f, 8192},
+    {"metal-rough-spheres", "metal-rough-spheres/MetalRoughSpheresNoTextures.glb", 0, 0, OWN_VIEW, 0.0f, 8192},
+    {"stanford-bunny", "stanford-bunny/stanford-bunny.obj", 0, 0, OWN_VIEW, 0.0f, 8192},
+};
+// clang-format on
+enum { NUM_SCENES = sizeof scenes / sizeof scenes[0] };
+
+const cv_test_ref_scene *cv_test_ref_scenes(size_t *count) {
+  if (count) *count = NUM_SCENES;
+  return scenes;
+}
+
+const cv_test_ref_scene *cv_test_ref_scene_find(const char *name) {
+  for (size_t i = 0; name && i < NUM_SCENES; i++)
+    if (strcmp(scenes[i].name, name) == 0) return &scenes[i];
+  return NULL;
+}
+
+static double now(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* ---- where things are ---- */
+
+static const char *data_dir(void) {
+  const char *d = getenv("CV_TEST_DATA");
+  return d && d[0] ? d : "tests/data";
+}
+
+static int join(char *out, size_t size, cv_error *err, const char *fmt, ...)
+    __attribute__((format(printf, 4, 5)));
+static int join(char *out, size_t size, cv_error *err, const char *fmt, ...) {
+  va_list ap;
+  va_start(ap, fmt);
+  int n = vsnprintf(out, size, fmt, ap);
+  va_end(ap);
+  if (n < 0 || (size_t)n >= size)
+    return cv_error_set(err, CV_ELIMIT, NULL, 0, "reference: path too long (%s...)", out);
+  return CV_OK;
+}
+
+/* The source tree holds tests/data: two levels up from CV_TEST_DATA. */
+static int source_root(char *out, size_t size, cv_error *err) {
+  return join(out, size, err, "%s/../..", data_dir());
+}
+
+static int scenes_dir(char *out, size_t size, cv_error *err) {
+  const char *d = getenv("CV_SHARED_SCENES");
+  if (d && d[0]) return join(out, size, err, "%s", d);
+  char root[4096];
+  int rc = source_root(root, sizeof root, err);
+  return rc ? rc : join(out, size, err, "%s/../shared/scenes", root);
+}
+
+static int committed_path(const cv_test_ref_scene *rs, char *out, size_t size, cv_error *err) {
+  return join(out, size, err, "%s/references/%s.exr", data_dir(), rs->name);
+}
+
+static int scene_file(const cv_test_ref_scene *rs, char *out, size_t size, cv_error *err) {
+  if (rs->builtin) return join(out, size, err, "%s", rs->path);
+  char dir[4096];
+  int rc = scenes_dir(dir, sizeof dir, err);
+  return rc ? rc : join(out, size, err, "%s/%s", dir, rs->path);
+}
+
+static int mkdir_p(const char *dir) {
+  char path[4096];
+  if (snprintf(path, sizeof path, "%s", dir) >= (int)sizeof path) return -1;
+  for (char *p = path + 1; *p; p++)
+    if (*p == '/') {
+      *p = '\0';
+      if (mkdir(path, 0777) != 0 && errno != EEXIST) return -1;
+      *p = '/';
+    }
+  return mkdir(path, 0777) != 0 && errno != EEXIST ? -1 : 0;
+}
+
+/* ---- the scene ---- */
+
+int cv_test_ref_scene_load(const cv_test_ref_scene *rs, cv_scene **out,
+                           cv_render_settings *settings, cv_error *err) {
+  *out = NULL;
+  char path[4096];
+  int rc = scene_file(rs, path, sizeof path, err);
+  if (rc) return rc;
+  if (!rs->builtin && access(path, R_OK) != 0)
+    return cv_error_set(err, CV_ENOTFOUND, path, 0, "scene file not found (CV_SHARED_SCENES)");
+  cv_scene_options opt;
+  cv_scene_options_default(&opt);
+  opt.camera_index = rs->camera_index;
+  cv_scene *scene = NULL;
+  rc = cv_scene_load(path, &opt, &scene, err);
+  if (rc) return rc;
+  cv_camera cam;
+  cv_scene_camera(scene, &cam);
+  if (rs->set_view) {
+    memcpy(cam.position, rs->pos, sizeof cam.position);
+    for (int i = 0; i < 3; i++) cam.forward[i] = rs->target[i] - rs->pos[i];
+    memcpy(cam.up, rs->up, sizeof cam.up);
+  }
+  if (rs->fov > 0.0f) cam.vfov_degrees = rs->fov;
+  rc = cv_scene_set_camera(scene, &cam, err);
+  if (rc) {
+    cv_scene_free(scene);
+    return rc;
+  }
+  cv_render_settings_default(settings);
+  settings->width = SIDE;
+  settings->height = SIDE;
+  settings->seed = CV_TEST_REFERENCE_SEED;
+  settings->threads = 0;
+  *out = scene;
+  return CV_OK;
+}
+
+/* ---- the key: FNV-1a over files and settings ---- */
+
+typedef struct hasher {
+  uint64_t h;
+} hasher;
+
+static void hash_bytes(hasher *k, const void *data, size_t n) {
+  const unsigned char *p = data;
+  for (size_t i = 0; i < n; i++) {
+    k->h ^= p[i];
+    k->h *= 0x100000001B3ull;
+  }
+}
+
+static void hash_string(hasher *k, const char *s) { hash_bytes(k, s, strlen(s) + 1); }
+
+/* Adds the file's name relative to its hashed root (so the key is the same
+ * in every checkout) and its bytes. */
+static int hash_file(hasher *k, const char *path, const char *rel, cv_error *err) {
+  FILE *f = fopen(path, "rb");
+  if (!f) return cv_error_set(err, CV_EIO, path, 0, "reference key: %s", strerror(errno));
+  hash_string(k, rel);
+  unsigned char buf[1 << 16];
+  size_t n;
+  uint64_t total = 0;
+  while ((n = fread(buf, 1, sizeof buf, f)) > 0) {
+    hash_bytes(k, buf, n);
+    total += n;
+  }
+  int bad = ferror(f);
+  fclose(f);
+  hash_bytes(k, &total, sizeof total);
+  return bad ? cv_error_set(err, CV_EIO, path, 0, "reference key: read error") : CV_OK;
+}
+
+static int compare_names(const void *a, const void *b) {
+  return strcmp(*(char *const *)a, *(char *const *)b);
+}
+
+static int is_c_source(const char *name) {
+  size_t n = strlen(name);
+  return n > 2 && (strcmp(name + n - 2, ".c") == 0 || strcmp(name + n - 2, ".h") == 0);
+}
+
+/* Hashes the regular files of dir in name order, below it too if
+ * recursive; c_only keeps .c and .h files. Dot files (editor swap files,
+ * .git) are not part of anything. */
+static int hash_dir(hasher *k, const char *dir, const char *rel, int recursive, int c_only,
+                    cv_error *err) {
+  DIR *d = opendir(dir);
+  if (!d) return cv_error_set(err, CV_EIO, dir, 0, "reference key: %s", strerror(errno));
+  char **names = NULL;
+  size_t count = 0, cap = 0;
+  int rc = CV_OK;
+  for (struct dirent *e; (e = readdir(d));) {
+    if (e->d_name[0] == '.') continue;
+    if (count == cap) {
+      cap = cap ? 2 * cap : 64;
+      char **grown = realloc(names, cap * sizeof *names);
+      if (!grown) {
+        rc = CV_ENOMEM;
+        break;
+      }
+      names = grown;
+    }
+    if (!(names[count] = strdup(e->d_name))) {
+      rc = CV_ENOMEM;
+      break;
+    }
+    count++;
+  }
+  closedir(d);
+  if (rc) cv_error_set(err, rc, dir, 0, "reference key: out of memory");
+  if (count) qsort(names, count, sizeof *names, compare_names);
+  for (size_t i = 0; i < count && rc == CV_OK; i++) {
+    char path[4096], sub[4096];
+    struct stat st;
+    if ((rc = join(path, sizeof path, err, "%s/%s", dir, names[i])) ||
+        (rc = join(sub, sizeof sub, err, "%s/%s", rel, names[i])))
+      break;
+    if (stat(path, &st) != 0) continue;
+    if (S_ISDIR(st.st_mode) && recursive)
+      rc = hash_dir(k, path, sub, recursive, c_only, err);
+    else if (S_ISREG(st.st_mode) && (!c_only || is_c_source(names[i])))
+      rc = hash_file(k, path, sub, err);
+  }
+  for (size_t i = 0; i < count; i++) free(names[i]);
+  free(names);
+  return rc;
+}
+
+/* Everything that decides a reference's pixels besides the sources. */
+static int settings_text(const cv_test_ref_scene *rs, const cv_scene *scene,
+                         const cv_render_settings *st, char *out, size_t size, cv_error *err) {
+  cv_camera cam;
+  cv_scene_camera(scene, &cam);
+  return join(out, size, err,
+              KEY_VERSION
+              "|%s|%s|camera index %d|%dx%d|spp %u|seed %#x|depth %d rr %d strategy %d|"
+              "camera %a %a %a / %a %a %a / %a %a %a / %a",
+              rs->name, rs->path, rs->camera_index, st->width, st->height, rs->ref_spp,
+              (unsigned)CV_TEST_REFERENCE_SEED, st->max_depth, st->rr_start_depth,
+              (int)st->strategy, cam.position[0], cam.position[1], cam.position[2], cam.forward[0],
+              cam.forward[1], cam.forward[2], cam.up[0], cam.up[1], cam.up[2], cam.vfov_degrees);
+}
+
+int cv_test_reference_key(const cv_test_ref_scene *rs, const cv_scene *scene,
+                          const cv_render_settings *settings, char key[CV_TEST_REFERENCE_KEY_SIZE],
+                          cv_error *err) {
+  hasher k = {0xCBF29CE484222325ull};
+  char text[1024], root[4096], path[4096];
+  int rc = settings_text(rs, scene, settings, text, sizeof text, err);
+  if (rc) return rc;
+  hash_string(&k, text);
+  if ((rc = source_root(root, sizeof root, err)) ||
+      (rc = join(path, sizeof path, err, "%s/worker", root)) ||
+      (rc = hash_dir(&k, path, "worker", 0, 1, err)))
+    return rc;
+  /* Only the moments of proto/: the rest is protocol code that grows
+   * without changing an image. */
+  static const char *const proto_files[] = {"proto/cv_moments.h", "proto/moments.c"};
+  for (size_t i = 0; i < 2; i++)
+    if ((rc = join(path, sizeof path, err, "%s/%s", root, proto_files[i])) ||
+        (rc = hash_file(&k, path, proto_files[i], err)))
+      return rc;
+  if (!rs->builtin) {
+    /* The whole directory of the scene file: materials, buffers, textures. */
+    if ((rc = scene_file(rs, path, sizeof path, err))) return rc;
+    char *slash = strrchr(path, '/');
+    if (slash) *slash = '\0';
+    if ((rc = hash_dir(&k, path, "scene", 1, 0, err))) return rc;
+  }
+  snprintf(key, CV_TEST_REFERENCE_KEY_SIZE, "%016" PRIx64, k.h);
+  return CV_OK;
+}
+
+/* ---- reading and writing ---- */
+
+void cv_test_reference_free(cv_test_reference *r) {
+  if (!r) return;
+  free(r->mean);
+  free(r->variance);
+  memset(r, 0, sizeof *r);
+}
+
+static const char *const mean_names[3] = {"R", "G", "B"};
+static const char *const var_names[3] = {"variance.R", "variance.G", "variance.B"};
+
+static int interleave(const cv_image *img, const char *const names[3], int non_negative,
+                      float **out) {
+  size_t n = (size_t)img->width * (size_t)img->height;
+  const float *p[3];
+  for (int c = 0; c < 3; c++)
+    if (!(p[c] = cv_image_channel_data(img, names[c]))) return CV_EPARSE;
+  float *buf = malloc(3 * n * sizeof *buf);
+  if (!buf) return CV_ENOMEM;
+  for (size_t i = 0; i < n; i++)
+    for (int c = 0; c < 3; c++) {
+      float v = p[c][i];
+      if (!isfinite(v) || (non_negative && v < 0.0f)) {
+        free(buf);
+        return CV_EPARSE;
+      }
+      buf[3 * i + c] = v;
+    }
+  *out = buf;
+  return CV_OK;
+}
+
+/* Reads the reference at path into r if it is there and of this key:
+ * CV_OK; CV_ENOTFOUND if absent or of another key (stored key, or "" if
+ * none, in stored_key); another code, with err, if the file is broken. */
+static int reference_read(const char *path, const char *key, cv_test_reference *r,
+                          char stored_key[CV_TEST_REFERENCE_KEY_SIZE], cv_error *err) {
+  memset(r, 0, sizeof *r);
+  if (stored_key) stored_key[0] = '\0';
+  if (access(path, F_OK) != 0) return CV_ENOTFOUND;
+  cv_image img;
+  int rc = cv_exr_read(path, &img, err);
+  if (rc) return rc;
+  const char *stored = cv_image_attribute_value(&img, KEY_ATTRIBUTE);
+  const char *spp = cv_image_attribute_value(&img, "converge:spp");
+  if (stored && stored_key) snprintf(stored_key, CV_TEST_REFERENCE_KEY_SIZE, "%s", stored);
+  if (!stored || strcmp(stored, key) != 0) {
+    cv_image_free(&img);
+    return CV_ENOTFOUND;
+  }
+  rc = CV_EPARSE;
+  if (spp && img.width == SIDE && img.height == SIDE &&
+      interleave(&img, mean_names, 0, &r->mean) == CV_OK &&
+      interleave(&img, var_names, 1, &r->variance) == CV_OK) {
+    r->width = img.width;
+    r->height = img.height;
+    r->spp = (uint32_t)strtoul(spp, NULL, 10);
+    snprintf(r->key, sizeof r->key, "%s", key);
+    rc = CV_OK;
+  }
+  cv_image_free(&img);
+  if (rc) {
+    cv_test_reference_free(r);
+    return cv_error_set(err, rc, path, 0,
+                        "reference of key %s is not %dx%d with finite R,G,B and variance.R/G/B "
+                        "and converge:spp",
+                        key, SIDE, SIDE);
+  }
+  return CV_OK;
+}
+
+typedef struct progress {
+  const char *label;
+  double start, last;
+} progress;
+
+static int progress_cb(void *user, uint64_t done, uint64_t total) {
+  progress *p = user;
+  double t = now();
+  if (t - p->last < 1.0 && done < total) return 0;
+  p->last = t;
+  double eta = done ? (t - p->start) * (double)(total - done) / (double)done : 0.0;
+  fprintf(stderr, "\r  %s: %3.0f%%, %.0f s left   ", p->label, 100.0 * (double)done / (double)total,
+          eta);
+  if (done == total) fprintf(stderr, "\r%70s\r", "");
+  return 0;
+}
+
+/* Renders rs's reference on all cores and writes it to path (through a
+ * temporary file, so an interrupted render leaves no half file). Only R,G,B
+ * and variance.R/G/B: what the tests read, and small enough to commit. */
+static int reference_render(const cv_test_ref_scene *rs, const cv_scene *scene,
+                            const cv_render_settings *base, const char *path, const char *key,
+                            double *seconds, cv_error *err) {
+  cv_render_settings st = *base;
+  st.seed = CV_TEST_REFERENCE_SEED;
+  st.threads = 0;
+  cv_moments m;
+  int rc = cv_moments_init(&m, 0, 0, SIDE, SIDE);
+  if (rc) return cv_error_set(err, rc, rs->name, 0, "reference: out of memory");
+  progress p = {rs->name, now(), 0.0};
+  double t0 = now();
+  rc = cv_render_image(scene, &st, 0, rs->ref_spp, &m, isatty(2) ? progress_cb : NULL, &p);
+  if (seconds) *seconds = now() - t0;
+  if (rc) {
+    cv_moments_free(&m);
+    return cv_error_set(err, rc, rs->name, 0, "reference render failed: %s", cv_strerror(rc));
+  }
+  cv_film film;
+  rc = cv_film_from_moments(&film, &m, err);
+  cv_moments_free(&m);
+  if (rc) return rc;
+  cv_image img;
+  rc = cv_image_init(&img, SIDE, SIDE);
+  for (int c = 0; c < 3 && rc == CV_OK; c++) {
+    float *mean = cv_image_add_channel(&img, mean_names[c]);
+    float *var = cv_image_add_channel(&img, var_names[c]);
+    if (!mean || !var) {
+      rc = CV_ENOMEM;
+      break;
+    }
+    for (size_t i = 0; i < (size_t)SIDE * SIDE; i++) {
+      mean[i] = film.color[3 * i + c];
+      var[i] = film.variance[3 * i + c];
+    }
+  }
+  cv_film_free(&film);
+  char spp[32], seed[32], text[1024];
+  snprintf(spp, sizeof spp, "%u", rs->ref_spp);
+  snprintf(seed, sizeof seed, "%#x", (unsigned)CV_TEST_REFERENCE_SEED);
+  if (rc == CV_OK) rc = settings_text(rs, scene, &st, text, sizeof text, err);
+  if (rc == CV_OK &&
+      ((rc = cv_image_set_attribute(&img, KEY_ATTRIBUTE, key)) ||
+       (rc = cv_image_set_attribute(&img, "converge:spp", spp)) ||
+       (rc = cv_image_set_attribute(&img, "converge:seed", seed)) ||
+       (rc = cv_image_set_attribute(&img, "converge:scene", rs->path)) ||
+       (rc = cv_image_set_attribute(&img, "converge:reference_settings", text)) ||
+       (rc = cv_image_set_attribute(&img, "converge:reference_key_inputs",
+                                    "FNV-1a of the settings, worker/*.c|h, proto/cv_moments.h, "
+                                    "proto/moments.c, the scene file's directory; "
+                                    "tests/reference_scenes.c"))))
+    cv_error_set(err, rc, rs->name, 0, "reference: cannot set an EXR attribute");
+  char tmp[4096];
+  if (rc == CV_OK) rc = join(tmp, sizeof tmp, err, "%s.tmp-%ld.exr", path, (long)getpid());
+  if (rc == CV_OK) {
+    if ((rc = cv_exr_write(tmp, &img, err)) == CV_OK && rename(tmp, path) != 0)
+      rc = cv_error_set(err, CV_EIO, path, 0, "cannot rename %s: %s", tmp, strerror(errno));
+    if (rc) remove(tmp);
+  }
+  cv_image_free(&img);
+  return rc;
+}
+
+/* ---- the lookup ---- */
+
+int cv_test_reference_get(const cv_test_ref_scene *rs, const cv_scene *scene,
+                          const cv_render_settings *settings, const char *cache_dir,
+                          cv_test_reference *out, cv_error *err) {
+  memset(out, 0, sizeof *out);
+  char key[CV_TEST_REFERENCE_KEY_SIZE], committed[4096], cached[4096];
+  char committed_key[CV_TEST_REFERENCE_KEY_SIZE];
+  int rc = cv_test_reference_key(rs, scene, settings, key, err);
+  if (rc || (rc = committed_path(rs, committed, sizeof committed, err)) ||
+      (rc = join(cached, sizeof cached, err, "%s/%s-%s.exr", cache_dir, rs->name, key)))
+    return rc;
+  rc = reference_read(committed, key, out, committed_key, err);
+  if (rc != CV_ENOTFOUND) {
+    out->origin = CV_TEST_REFERENCE_COMMITTED;
+    return rc;
+  }
+  rc = reference_read(cached, key, out, NULL, err);
+  if (rc == CV_OK) {
+    out->origin = CV_TEST_REFERENCE_CACHED;
+    return rc;
+  }
+  if (rc != CV_ENOTFOUND) {
+    /* The cache is disposable: a broken entry is rendered again. */
+    char buf[CV_ERROR_MESSAGE_MAX + 300];
+    fprintf(stderr, "reference: ignoring a broken cache file: %s\n",
+            cv_error_format(err, buf, sizeof buf));
+    cv_error_clear(err);
+  }
+  char why[4096 + 200];
+  if (access(committed, F_OK) != 0)
+    snprintf(why, sizeof why, "missing (no %s)", committed);
+  else
+    snprintf(why, sizeof why, "stale (%s has key %s, the sources and settings give %s)", committed,
+             committed_key[0] ? committed_key : "none", key);
+  fprintf(stderr,
+          "\n*** NOTE: the committed reference for %s is %s: rendering %u spp into %s (slow; run "
+          "scripts/update-references.sh to commit fresh ones) ***\n",
+          rs->name, why, rs->ref_spp, cached);
+  if (mkdir_p(cache_dir) != 0)
+    return cv_error_set(err, CV_EIO, cache_dir, 0, "cannot create the reference cache: %s",
+                        strerror(errno));
+  double seconds = 0.0;
+  if ((rc = reference_render(rs, scene, settings, cached, key, &seconds, err))) return rc;
+  fprintf(stderr, "*** %s reference rendered in %.1f s ***\n", rs->name, seconds);
+  rc = reference_read(cached, key, out, NULL, err);
+  if (rc == CV_ENOTFOUND) rc = cv_error_set(err, CV_EIO, cached, 0, "reference vanished");
+  out->origin = CV_TEST_REFERENCE_RENDERED;
+  return rc;
+}
+
+int cv_test_reference_update(const cv_test_ref_scene *rs, int force, int *changed, cv_error *err) {
+  if (changed) *changed = 0;
+  cv_scene *scene = NULL;
+  cv_render_settings st;
+  int rc = cv_test_ref_scene_load(rs, &scene, &st, err);
+  if (rc) return rc;
+  char key[CV_TEST_REFERENCE_KEY_SIZE], stored[CV_TEST_REFERENCE_KEY_SIZE], path[4096];
+  cv_test_reference r;
+  if ((rc = cv_test_reference_key(rs, scene, &st, key, err)) ||
+      (rc = committed_path(rs, path, sizeof path, err))) {
+    cv_scene_free(scene);
+    return rc;
+  }
+  rc = reference_read(path, key, &r, stored, err);
+  cv_test_reference_free(&r);
+  if (rc == CV_OK && !force) {
+    printf("%-26s up to date (key %s)\n", rs->name, key);
+    cv_scene_free(scene);
+    return CV_OK;
+  }
+  if (rc != CV_OK && rc != CV_ENOTFOUND) {
+    char buf[CV_ERROR_MESSAGE_MAX + 300];
+    printf("%-26s replacing a broken file: %s\n", rs->name, cv_error_format(err, buf, sizeof buf));
+    cv_error_clear(err);
+  }
+  char dir[4096];
+  snprintf(dir, sizeof dir, "%s", path);
+  char *slash = strrchr(dir, '/');
+  if (slash) *slash = '\0';
+  if (mkdir_p(dir) != 0) {
+    cv_scene_free(scene);
+    return cv_error_set(err, CV_EIO, dir, 0, "cannot create: %s", strerror(errno));
+  }
+  printf("%-26s %s (key %s -> %s): rendering %u spp ...\n", rs->name,
+         rc == CV_OK ? "forced" : "stale", stored[0] ? stored : "none", key, rs->ref_spp);
+  fflush(stdout);
+  double seconds = 0.0;
+  rc = reference_render(rs, scene, &st, path, key, &seconds, err);
+  cv_scene_free(scene);
+  if (rc) return rc;
+  struct stat sb;
+  long long bytes = stat(path, &sb) == 0 ? (long long)sb.st_size : -1;
+  printf("%-26s wrote %s (%.1f s, %lld bytes)\n", rs->name, path, seconds, bytes);
+  if (changed) *changed = 1;
+  return CV_OK;
+}

@@ -1,0 +1,384 @@
+/* test_estimate_accuracy.c: the error estimator (daemon/cv_estimate.h)
+ * against the true error, on the 9 shared scenes (tests/reference_scenes.c).
+ *
+ * For every scene, one sample sequence of seed 1 at 128x128: [0,4), then
+ * [4,16) merged in, then 64 and 256 spp. Each film is denoised by the
+ * default denoiser and the estimator's numbers are compared with the true
+ * error against a high-spp reference of an independent seed:
+ *   RelSE = (d - r)^2 / (r^2 + 0.01) per pixel-channel;
+ *   true mean relMSE = mean RelSE - mean v_ref / (r^2 + 0.01), i.e. with the
+ *     reference's own noise taken out (it is uncorrelated with d's error);
+ *   true p90/p95/p99 = percentiles of the sorted RelSE, NOT corrected for
+ *     the reference's noise (the column refN% says how much of the mean it
+ *     is: where it is large, the true percentiles are a little high).
+ * Acceptance (the issue's): estimated / true mean relMSE in [0.8, 1.25] at
+ * 64 and 256 spp and in [0.7, 1.4] at 16 spp; p90, p95, p99 in [0.75, 1.5]
+ * at 64 spp and above; 4 spp is reported only. Every row is checked and
+ * every failure listed at the end, so one run gives the whole picture.
+ *
+ * Release builds only: a sanitizer (or unoptimised) build reports a skip
+ * (exit 77); a CV_SANITIZED definition, if the build adds one, does too.
+ * If the shared scenes are missing, the built-in Cornell box still runs
+ * and the test reports a skip after it (or fails, if a check failed).
+ *
+ * `test_estimate_accuracy SCENE...` runs only the named scenes.
+ * `test_estimate_accuracy --update-references [--force] [SCENE...]`
+ * rewrites the committed references whose key is stale (what
+ * scripts/update-references.sh runs). */
+#include "cv_denoise.h"
+#include "cv_estimate.h"
+#include "cv_film.h"
+#include "cv_render.h"
+#include "cv_test.h"
+#include "reference_scenes.h"
+
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#if defined(CV_SANITIZED) || defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#define SANITIZED 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer) || \
+    __has_feature(memory_sanitizer) || __has_feature(undefined_behavior_sanitizer)
+#define SANITIZED 1
+#endif
+#endif
+
+#define SIDE CV_TEST_REFERENCE_SIDE
+#define NOISY_SEED 1
+#define REL_EPS 0.01
+#define CACHE_DIR "reference-cache" /* the working dir is the build's tests/ */
+#define MAX_FAILURES 512
+
+static const uint32_t spps[] = {4, 16, 64, 256};
+enum { NUM_SPPS = sizeof spps / sizeof spps[0] };
+static const double pct[] = {0.90, 0.95, 0.99};
+static const char *const pct_names[] = {"p90", "p95", "p99"};
+enum { NUM_PCT = sizeof pct / sizeof pct[0] };
+
+static double now(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* ---- the acceptance criteria ---- */
+
+typedef struct bounds {
+  int asserted;
+  double lo, hi;
+} bounds;
+
+static bounds mean_bounds(uint32_t spp) {
+  if (spp >= 64) return (bounds){1, 0.8, 1.25};
+  if (spp >= 16) return (bounds){1, 0.7, 1.4};
+  return (bounds){0, 0.0, 0.0};
+}
+
+static bounds pct_bounds(uint32_t spp) {
+  if (spp >= 64) return (bounds){1, 0.75, 1.5};
+  return (bounds){0, 0.0, 0.0};
+}
+
+static char failures[MAX_FAILURES][320];
+static int num_failures;
+
+static void fail(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
+static void fail(const char *fmt, ...) {
+  if (num_failures >= MAX_FAILURES) return;
+  va_list ap;
+  va_start(ap, fmt);
+  vsnprintf(failures[num_failures++], sizeof failures[0], fmt, ap);
+  va_end(ap);
+}
+
+/* Checks est / truth against b: writes the ratio cell to cell ("1.03 "
+ * within, "0.62*" outside, "0.57." not asserted, "  n/a" no ratio) and
+ * records a failure that names the row. */
+static void check(const char *scene, uint32_t spp, const char *what, double est, double se,
+                  double truth, bounds b, char *cell, size_t size) {
+  double ratio = truth > 0.0 ? est / truth : NAN;
+  int ok = isfinite(ratio) && (!b.asserted || (ratio >= b.lo && ratio <= b.hi));
+  if (isfinite(ratio))
+    snprintf(cell, size, "%5.2f%c", ratio, ok ? (b.asserted ? ' ' : '.') : '*');
+  else
+    snprintf(cell, size, "%5s%c", "n/a", b.asserted ? '*' : '.');
+  if (!b.asserted) return;
+  if (!isfinite(est) || !isfinite(se))
+    fail("%-26s %4u spp %-6s estimate %g +- %g is not finite", scene, spp, what, est, se);
+  else if (!(truth > 0.0))
+    fail(
+        "%-26s %4u spp %-6s true value %.3e is not positive (for the mean: the reference's "
+        "noise exceeds the error)",
+        scene, spp, what, truth);
+  else if (!ok)
+    fail("%-26s %4u spp %-6s estimated %.3e +- %.1e / true %.3e = %.3f, outside [%.2f, %.2f]",
+         scene, spp, what, est, se, truth, ratio, b.lo, b.hi);
+}
+
+/* ---- the true error ---- */
+
+static int compare_doubles(const void *a, const void *b) {
+  double x = *(const double *)a, y = *(const double *)b;
+  return (x > y) - (x < y);
+}
+
+/* The p-quantile of sorted[0..n), linear between the closest ranks. */
+static double quantile(const double *sorted, size_t n, double p) {
+  double pos = p * (double)(n - 1);
+  size_t i = (size_t)pos;
+  if (i + 1 >= n) return sorted[n - 1];
+  double t = pos - (double)i;
+  return sorted[i] * (1.0 - t) + sorted[i + 1] * t;
+}
+
+typedef struct truth {
+  double raw, corrected; /* mean RelSE, and with the reference's noise out */
+  double p[NUM_PCT];
+} truth;
+
+static truth true_error(const float *x, const cv_test_reference *ref, double *scratch) {
+  size_t n = (size_t)SIDE * SIDE * 3;
+  double sum = 0.0, noise = 0.0;
+  for (size_t i = 0; i < n; i++) {
+    double r = ref->mean[i], d = (double)x[i] - r, norm = r * r + REL_EPS;
+    scratch[i] = d * d / norm;
+    sum += scratch[i];
+    noise += (double)ref->variance[i] / norm;
+  }
+  qsort(scratch, n, sizeof *scratch, compare_doubles);
+  truth t = {sum / (double)n, (sum - noise) / (double)n, {0}};
+  for (int k = 0; k < NUM_PCT; k++) t.p[k] = quantile(scratch, n, pct[k]);
+  return t;
+}
+
+static double reference_noise(const cv_test_reference *ref) {
+  size_t n = (size_t)SIDE * SIDE * 3;
+  double noise = 0.0;
+  for (size_t i = 0; i < n; i++)
+    noise += (double)ref->variance[i] / ((double)ref->mean[i] * ref->mean[i] + REL_EPS);
+  return noise / (double)n;
+}
+
+/* ---- one scene ---- */
+
+static const char *origin_name(cv_test_reference_origin o) {
+  switch (o) {
+    case CV_TEST_REFERENCE_COMMITTED:
+      return "committed";
+    case CV_TEST_REFERENCE_CACHED:
+      return "build cache";
+    case CV_TEST_REFERENCE_RENDERED:
+      return "rendered now";
+  }
+  return "?";
+}
+
+static void print_header(void) {
+  printf("%-26s %4s | %-27s %6s | %-27s %6s | %-27s %6s | %-27s %6s | %6s %6s %5s %5s %5s\n",
+         "scene", "spp", "relMSE est +- se / true", "ratio", "p90 est +- se / true", "ratio",
+         "p95 est +- se / true", "ratio", "p99 est +- se / true", "ratio", "blocks", "outl",
+         "refN%", "nEst", "nChk");
+}
+
+/* Runs one scene; returns 0 if it ran (pass or fail), 1 if its files are
+ * missing (a skip). */
+static int run_scene(const cv_test_ref_scene *rs, double *seconds) {
+  char buf[CV_ERROR_MESSAGE_MAX + 300];
+  cv_error err = {0};
+  cv_scene *scene = NULL;
+  cv_render_settings st;
+  int rc = cv_test_ref_scene_load(rs, &scene, &st, &err);
+  if (rc == CV_ENOTFOUND) {
+    printf("%-26s SKIPPED: %s\n", rs->name, cv_error_format(&err, buf, sizeof buf));
+    return 1;
+  }
+  if (rc) {
+    fail("%-26s cannot load: %s", rs->name, cv_error_format(&err, buf, sizeof buf));
+    return 0;
+  }
+  cv_test_reference ref;
+  rc = cv_test_reference_get(rs, scene, &st, CACHE_DIR, &ref, &err);
+  if (rc) {
+    fail("%-26s no reference: %s", rs->name, cv_error_format(&err, buf, sizeof buf));
+    cv_scene_free(scene);
+    return 0;
+  }
+  double t0 = now();
+  double ref_noise = reference_noise(&ref);
+  printf("%-26s reference: %u spp, %s, key %s, its own relMSE %.2e\n", rs->name, ref.spp,
+         origin_name(ref.origin), ref.key, ref_noise);
+
+  size_t count = (size_t)SIDE * SIDE * 3;
+  float *denoised = malloc(count * sizeof *denoised);
+  double *scratch = malloc(count * sizeof *scratch);
+  cv_moments m, part;
+  if (!denoised || !scratch) CV_FAIL("out of memory");
+  ASSERT_OK(cv_moments_init(&m, 0, 0, SIDE, SIDE));
+  cv_estimator *e = NULL;
+  rc = cv_estimator_new(&e, &err);
+  if (rc) CV_FAIL("cv_estimator_new: %s", cv_error_format(&err, buf, sizeof buf));
+  st.seed = NOISY_SEED;
+  st.threads = 0;
+  uint32_t done = 0;
+  for (int s = 0; s < NUM_SPPS; s++) {
+    uint32_t spp = spps[s];
+    /* Samples [done, spp) merged in: the same sequence as one render of
+     * [0, spp), as the coordinator's passes build it. */
+    ASSERT_OK(cv_moments_init(&part, 0, 0, SIDE, SIDE));
+    ASSERT_OK(cv_render_image(scene, &st, done, spp, &part, NULL, NULL));
+    ASSERT_OK(cv_moments_merge(&m, &part));
+    cv_moments_free(&part);
+    done = spp;
+    cv_film film;
+    ASSERT_OK(cv_film_from_moments(&film, &m, &err));
+
+    cv_denoiser *d = NULL;
+    cv_denoise_guides g = cv_denoise_guides_of_film(&film);
+    if ((rc = cv_denoiser_new(NULL, &d, &err)) || (rc = cv_denoiser_commit(d, &g, &err)) ||
+        (rc = cv_denoiser_execute(d, film.color, denoised))) {
+      fail("%-26s %4u spp denoiser failed: %s (%s)", rs->name, spp, cv_strerror(rc),
+           cv_error_format(&err, buf, sizeof buf));
+      cv_denoiser_release(d);
+      cv_film_free(&film);
+      continue;
+    }
+    rc = cv_estimator_run(e, &film, d, denoised, &err);
+    cv_denoiser_release(d);
+    if (rc) {
+      fail("%-26s %4u spp cv_estimator_run: %s", rs->name, spp,
+           cv_error_format(&err, buf, sizeof buf));
+      cv_film_free(&film);
+      continue;
+    }
+    /* The noisy image's expected relMSE from its own v, normalised by the
+     * reference: if the reference is of the same image, this is the true
+     * noisy relMSE (a check on the test itself, reported only). */
+    double noisy_v = 0.0;
+    for (size_t i = 0; i < count; i++)
+      noisy_v += (double)film.variance[i] / ((double)ref.mean[i] * ref.mean[i] + REL_EPS);
+    noisy_v /= (double)count;
+    truth tn = true_error(film.color, &ref, scratch);
+    truth td = true_error(denoised, &ref, scratch);
+    cv_film_free(&film);
+
+    char cells[1 + NUM_PCT][64], ratio[1 + NUM_PCT][16], noisy[32];
+    double se = NAN, est = cv_estimator_relmse(e, &se);
+    check(rs->name, spp, "relMSE", est, se, td.corrected, mean_bounds(spp), ratio[0],
+          sizeof ratio[0]);
+    snprintf(cells[0], sizeof cells[0], "%9.3e +- %7.1e / %9.3e", est, se, td.corrected);
+    for (int k = 0; k < NUM_PCT; k++) {
+      double pse = NAN, pest = cv_estimator_percentile(e, pct[k], &pse);
+      check(rs->name, spp, pct_names[k], pest, pse, td.p[k], pct_bounds(spp), ratio[1 + k],
+            sizeof ratio[1 + k]);
+      snprintf(cells[1 + k], sizeof cells[1 + k], "%9.3e +- %7.1e / %9.3e", pest, pse, td.p[k]);
+    }
+    /* The noisy image's own estimate (v is unbiased): a check on the film,
+     * reported only. */
+    double noisy_est = cv_estimator_noisy_relmse(e);
+    snprintf(noisy, sizeof noisy, "%5.2f %5.2f",
+             tn.corrected > 0.0 ? noisy_est / tn.corrected : (double)NAN,
+             tn.corrected > 0.0 ? noisy_v / tn.corrected : (double)NAN);
+    printf("%-26s %4u | %s %s | %s %s | %s %s | %s %s | %6zu %6zu %5.1f %s\n", rs->name, spp,
+           cells[0], ratio[0], cells[1], ratio[1], cells[2], ratio[2], cells[3], ratio[3],
+           cv_estimator_blocks(e), cv_estimator_outliers(e),
+           td.raw > 0.0 ? 100.0 * ref_noise / td.raw : 0.0, noisy);
+    fflush(stdout);
+  }
+  cv_estimator_release(e);
+  cv_moments_free(&m);
+  free(denoised);
+  free(scratch);
+  cv_test_reference_free(&ref);
+  cv_scene_free(scene);
+  *seconds = now() - t0;
+  return 0;
+}
+
+/* ---- the references' update mode ---- */
+
+static int update_references(int argc, char **argv) {
+  int force = 0, named = 0, failed = 0, written = 0;
+  for (int i = 0; i < argc; i++) {
+    if (strcmp(argv[i], "--force") == 0)
+      force = 1;
+    else if (!cv_test_ref_scene_find(argv[i])) {
+      fprintf(stderr, "test_estimate_accuracy: no scene called '%s'\n", argv[i]);
+      return 2;
+    } else
+      named = 1;
+  }
+  size_t n;
+  const cv_test_ref_scene *all = cv_test_ref_scenes(&n);
+  for (size_t i = 0; i < n; i++) {
+    int wanted = !named;
+    for (int a = 0; a < argc; a++) wanted |= strcmp(argv[a], all[i].name) == 0;
+    if (!wanted) continue;
+    cv_error err = {0};
+    int changed = 0;
+    if (cv_test_reference_update(&all[i], force, &changed, &err)) {
+      char buf[CV_ERROR_MESSAGE_MAX + 300];
+      printf("%-26s FAILED: %s\n", all[i].name, cv_error_format(&err, buf, sizeof buf));
+      failed++;
+    }
+    written += changed;
+  }
+  printf("%d reference(s) written, %d failed\n", written, failed);
+  return failed ? 1 : 0;
+}
+
+int main(int argc, char **argv) {
+  setvbuf(stdout, NULL, _IOLBF, 0);
+  if (argc > 1 && strcmp(argv[1], "--update-references") == 0)
+    return update_references(argc - 2, argv + 2);
+#ifdef SANITIZED
+  /* The figures are the release build's; a sanitizer build is for memory
+   * and undefined behaviour, which the unit tests cover. */
+  CV_SKIP("sanitizer build: the estimator accuracy test runs in the release build only");
+#endif
+#ifndef __OPTIMIZE__
+  CV_SKIP("unoptimised build: the accuracy test runs in the release build");
+#endif
+  size_t n;
+  const cv_test_ref_scene *all = cv_test_ref_scenes(&n);
+  for (int a = 1; a < argc; a++)
+    if (!cv_test_ref_scene_find(argv[a])) CV_FAIL("no scene called '%s'", argv[a]);
+
+  double t0 = now(), work = 0.0;
+  int ran = 0, missing = 0;
+  printf(
+      "estimated vs true error of the default denoiser's output, %dx%d, seed %d; ratio = est / "
+      "true\n(' ' within the bounds, '*' outside, '.' reported only). True relMSE: the "
+      "reference's noise subtracted;\ntrue percentiles: NOT corrected for it. refN%% = the "
+      "reference's own relMSE / the raw true relMSE\n(how much of the true error is the "
+      "reference's noise). nEst = cv_estimator_noisy_relmse / true relMSE of\nthe noisy image; "
+      "nChk = mean v / (r^2 + eps) / true noisy relMSE (about 1 when reference and render\n"
+      "agree: a check on the test itself). Both reported only.\n",
+      SIDE, SIDE, NOISY_SEED);
+  print_header();
+  for (size_t i = 0; i < n; i++) {
+    int wanted = argc <= 1;
+    for (int a = 1; a < argc; a++) wanted |= strcmp(argv[a], all[i].name) == 0;
+    if (!wanted) continue;
+    double seconds = 0.0;
+    if (run_scene(&all[i], &seconds))
+      missing++;
+    else
+      ran++;
+    work += seconds;
+  }
+  printf("\n%d scene(s) run, %d missing; %.1f s (%.1f s without reference I/O and rendering)\n",
+         ran, missing, now() - t0, work);
+  if (num_failures) {
+    printf("\n%d FAILURE(S):\n", num_failures);
+    for (int i = 0; i < num_failures; i++) printf("  %s\n", failures[i]);
+    return 1;
+  }
+  if (missing) CV_SKIP("%d shared scene(s) not found (CV_SHARED_SCENES); the rest passed", missing);
+  printf("all checks passed\n");
+  return 0;
+}
