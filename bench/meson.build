@@ -16,3 +16,9 @@ bench_denoise_exe = executable('bench_denoise', 'bench_denoise.c',
            '-DCV_BUILDTYPE="@0@"'.format(get_option('buildtype'))],
   dependencies: [render_dep, image_dep, denoise_dep])
 run_target('bench-denoise', command: [bench_denoise_exe])
+
+# `ninja -C build bench-estimate`: what denoise + error estimate cost beside
+# a 64-spp render of the Cornell box (512x512; see README.md).
+bench_estimate_exe = executable('bench_estimate', 'bench_estimate.c',
+  dependencies: [render_dep, denoise_dep, estimate_dep])
+run_target('bench-estimate', command: [bench_estimate_exe])

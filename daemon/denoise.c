@@ -6,13 +6,21 @@
 #include <stdlib.h>
 #include <string.h>
 
+/* The first is the default. regression, because the error estimator is
+ * more often right with it: on the nine shared scenes at 64 and 256 spp,
+ * estimated/true mean relMSE within [0.8, 1.25] in 10 of 18 cases (nlm: 8)
+ * and p90/p95/p99 within [0.75, 1.5] in 33 of 54 (nlm: 17), measured by
+ * tests/test_estimate_accuracy.c. nlm's output depends on the colour so
+ * strongly that SURE, exact only for Gaussian noise, goes 25-60% low on
+ * the heavy-tailed noise of path tracing (Cornell boxes). nlm denoises some scenes better
+ * (bench/README.md) and stays available by name. */
 static const cv__denoiser_impl *const implementations[] = {
-    &cv__denoiser_nlm,
     &cv__denoiser_regression,
+    &cv__denoiser_nlm,
 };
 #define NUM_IMPLEMENTATIONS (sizeof implementations / sizeof implementations[0])
 
-static const char *const names[] = {"nlm", "regression", NULL};
+static const char *const names[] = {"regression", "nlm", NULL};
 
 struct cv_denoiser {
   const cv__denoiser_impl *impl;

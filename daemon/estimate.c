@@ -14,6 +14,9 @@
 #include <stdlib.h>
 #include <string.h>
 
+/* What each pixel-channel entry is (cv_estimator.outlier). */
+enum { ENTRY_BLOCK = 0, ENTRY_OUTLIER = 1, ENTRY_EXACT = 2 };
+
 typedef struct estimator_params {
   int probes;
   double fd_eps;
@@ -22,6 +25,12 @@ typedef struct estimator_params {
   size_t min_leaf, always_split;
   double split_z;
   int scale_radius;
+  /* The z of the outlier and normaliser tests (a Student-t bound at the
+   * same tail probability). METHOD 8.2 uses 3; on path-traced images that
+   * flags 2-5% of the entries, mostly heavy-tailed noise rather than bias,
+   * whose one-pixel SURE then overestimates the error (4.7x on the Cornell
+   * box at 16 spp, 1.4x with 10). */
+  double outlier_z;
 } estimator_params;
 
 static const estimator_params default_params = {
@@ -33,6 +42,7 @@ static const estimator_params default_params = {
     .always_split = 4096,
     .split_z = 3.0,
     .scale_radius = 3,
+    .outlier_z = 10.0,
 };
 
 struct cv_estimator {
@@ -108,7 +118,7 @@ int cv_estimator_set_param(cv_estimator *e, const char *name, double v, cv_error
   } table[] = {
       {"probes", 1, 64, 1},    {"fd_eps", 1e-4, 0.3, 0},   {"seed", 0, 1.8e19, 1},
       {"rel_eps", 1e-6, 1, 0}, {"min_leaf", 16, 1e6, 1},   {"always_split", 16, 1e9, 1},
-      {"split_z", 0, 100, 0},  {"scale_radius", 0, 16, 1},
+      {"split_z", 0, 100, 0},  {"scale_radius", 0, 16, 1}, {"outlier_z", 1, 100, 0},
   };
   for (size_t i = 0; i < sizeof table / sizeof table[0]; i++) {
     if (strcmp(name, table[i].name) != 0) continue;
@@ -138,15 +148,18 @@ int cv_estimator_set_param(cv_estimator *e, const char *name, double v, cv_error
       case 6:
         e->p.split_z = v;
         break;
-      default:
+      case 7:
         e->p.scale_radius = (int)v;
+        break;
+      default:
+        e->p.outlier_z = v;
         break;
     }
     return CV_OK;
   }
   return cv_error_set(err, CV_EINVAL, NULL, 0,
                       "estimator: unknown parameter '%s' (probes, fd_eps, seed, rel_eps, "
-                      "min_leaf, always_split, split_z, scale_radius)",
+                      "min_leaf, always_split, split_z, scale_radius, outlier_z)",
                       name);
 }
 
@@ -232,8 +245,8 @@ static int run_probes(cv_estimator *e, const cv_film *film, cv_denoiser *d, cons
  * bias, not noise (9.2 at 4 spp, 3.6 at 16, 3.1 at 64; METHOD 8.2). Exact
  * for 1 and 2 degrees of freedom, the Cornish-Fisher series beyond (within
  * 2% at 3, far closer above). */
-static double t_three_sigma(uint32_t spp) {
-  const double p = 0.998650101968370, z = 3.0;
+static double t_three_sigma(uint32_t spp, double z) {
+  const double p = 1.0 - 0.5 * erfc(z / M_SQRT2);
   if (spp == 0) return z; /* unknown count: the normal bound */
   if (spp < 2) return INFINITY;
   double nu = (double)(spp - 1);
@@ -258,7 +271,7 @@ static void relative_entries(cv_estimator *e, const cv_film *film, const float *
   for (size_t i = 0; i < n; i++) {
     uint32_t spp = film->spp ? film->spp[i] : 0;
     if (spp != last_spp) {
-      double t = t_three_sigma(spp);
+      double t = t_three_sigma(spp, e->p.outlier_z);
       t2 = t * t;
       last_spp = spp;
     }
@@ -272,10 +285,20 @@ static void relative_entries(cv_estimator *e, const cv_film *film, const float *
        * error several times (METHOD 8.2). */
       double norm = (diff2 > t2 * v ? y * y : d * d) + eps;
       double sure = diff2 - v + 2.0 * vdiv;
+      if (v == 0.0 && spp != 1) {
+        /* No variance over two or more samples: y is the converged value
+         * (empty background, a constant environment), so d's error is
+         * known exactly, and it stays out of the blocks, whose variance it
+         * would otherwise be filtered into. */
+        e->rel_sure[j] = diff2 / (y * y + eps);
+        e->rel_var[j] = 0.0;
+        e->outlier[j] = ENTRY_EXACT;
+        continue;
+      }
       e->rel_sure[j] = sure / norm;
       e->rel_var[j] = var / norm;
-      e->outlier[j] = diff2 > t2 * (v + var);
-      outliers += e->outlier[j];
+      e->outlier[j] = diff2 > t2 * (v + var) ? ENTRY_OUTLIER : ENTRY_BLOCK;
+      outliers += e->outlier[j] == ENTRY_OUTLIER;
       noisy += v / (y * y + eps);
     }
   }
@@ -362,9 +385,12 @@ static void scale_block(cv_estimator *e, const cv__block *b, double vprime, doub
   }
 }
 
-/* The model of one outlier entry from its own SURE and variance. */
+/* The model of one outlier entry from its own SURE and variance, or of an
+ * exact one from its known error (no variance: deterministic). */
 static void outlier_model(cv_estimator *e, size_t j) {
-  double total = block_total(e->rel_sure[j], e->rel_var[j]), vp, lambda;
+  double total =
+      e->outlier[j] == ENTRY_EXACT ? e->rel_sure[j] : block_total(e->rel_sure[j], e->rel_var[j]);
+  double vp, lambda;
   split_total(total, e->rel_var[j], &vp, &lambda);
   e->scale[j] = (float)vp;
   e->lambda[j] = (float)lambda;
@@ -455,9 +481,9 @@ int cv_estimator_run(cv_estimator *e, const cv_film *film, cv_denoiser *d, const
     if (e->outlier[j]) {
       outlier_model(e, j);
       /* One pixel's SURE is its own only sample: its uncertainty is taken
-       * as 100% of its value. */
+       * as 100% of its value. An exact entry's error is known. */
       double own = (double)e->scale[j] * (1.0 + (double)e->lambda[j]);
-      se2_sum += own * own;
+      if (e->outlier[j] == ENTRY_OUTLIER) se2_sum += own * own;
     }
     e->expected[j] = (double)e->scale[j] * (1.0 + (double)e->lambda[j]);
     total += e->expected[j];

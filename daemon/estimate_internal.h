@@ -13,7 +13,7 @@ typedef struct cv__entries {
   int width, height;
   const double *rel_sure;       /* SURE / normaliser */
   const double *rel_var;        /* estimated variance of d / normaliser */
-  const unsigned char *outlier; /* 1: a bias outlier */
+  const unsigned char *outlier; /* non-zero: kept out (a bias outlier, or exact) */
 } cv__entries;
 
 typedef struct cv__kdtree_params {

@@ -17,11 +17,11 @@
 
 typedef struct sums {
   size_t n;
-  double s, ss, v; /* sum of rel SURE, of its square, of rel var */
+  double s, ss, v, vv; /* sums of rel SURE, its square, rel var, its square */
 } sums;
 
 static sums region_sums(const cv__entries *e, int x0, int y0, int x1, int y1) {
-  sums r = {0, 0.0, 0.0, 0.0};
+  sums r = {0, 0.0, 0.0, 0.0, 0.0};
   for (int y = y0; y < y1; y++) {
     size_t row = (size_t)y * (size_t)e->width;
     for (int x = x0; x < x1; x++) {
@@ -32,21 +32,32 @@ static sums region_sums(const cv__entries *e, int x0, int y0, int x1, int y1) {
         r.n++;
         r.s += s;
         r.ss += s * s;
-        r.v += e->rel_var[j + c];
+        double v = e->rel_var[j + c];
+        r.v += v;
+        r.vv += v * v;
       }
     }
   }
   return r;
 }
 
-static double mean_of(const sums *r) { return r->n ? r->s / (double)r->n : 0.0; }
+/* Mean and squared standard error of the mean of n values with sum s and
+ * sum of squares ss (the entries' own spread). */
+static double mean_of(size_t n, double s) { return n ? s / (double)n : 0.0; }
+static double se2_of(size_t n, double s, double ss) {
+  if (n < 2) return 0.0;
+  double m = mean_of(n, s);
+  double var = (ss - (double)n * m * m) / (double)(n - 1);
+  return var > 0.0 ? var / (double)n : 0.0;
+}
 
-/* Squared standard error of the mean, from the entries' own spread. */
-static double se2_of(const sums *r) {
-  if (r->n < 2) return 0.0;
-  double m = mean_of(r);
-  double var = (r->ss - (double)r->n * m * m) / (double)(r->n - 1);
-  return var > 0.0 ? var / (double)r->n : 0.0;
+/* Do two halves differ by more than z standard errors in the mean of one
+ * quantity? With no spread at all, any difference counts. */
+static int differ(size_t na, double sa, double ssa, size_t nc, double sc, double ssc, double z) {
+  if (!na || !nc) return 0;
+  double se2 = se2_of(na, sa, ssa) + se2_of(nc, sc, ssc);
+  double diff = fabs(mean_of(na, sa) - mean_of(nc, sc));
+  return se2 > 0.0 ? diff > z * sqrt(se2) : diff > 0.0;
 }
 
 typedef struct region {
@@ -88,9 +99,9 @@ static int add_leaf(builder *b, region r, const sums *s) {
   k->x1 = r.x1;
   k->y1 = r.y1;
   k->count = s->n;
-  k->mean_sure = mean_of(s);
-  k->mean_var = s->n ? s->v / (double)s->n : 0.0;
-  k->se_sure = sqrt(se2_of(s));
+  k->mean_sure = mean_of(s->n, s->s);
+  k->mean_var = mean_of(s->n, s->v);
+  k->se_sure = sqrt(se2_of(s->n, s->s, s->ss));
   return CV_OK;
 }
 
@@ -115,16 +126,18 @@ static int visit(builder *b, region r) {
   if (can_split) {
     sums sa = region_sums(e, a.x0, a.y0, a.x1, a.y1);
     sums sc = region_sums(e, c.x0, c.y0, c.x1, c.y1);
-    double se2 = se2_of(&sa) + se2_of(&sc);
-    double diff = fabs(mean_of(&sa) - mean_of(&sc));
-    /* With no spread at all (e.g. zero variance everywhere) any difference
-     * is significant, and none is not. */
-    int differ = sa.n && sc.n && (se2 > 0.0 ? diff > b->p->split_z * sqrt(se2) : diff > 0.0);
-    if (differ) {
+    double z = b->p->split_z;
+    /* METHOD 8.4 splits on SURE alone; SURE is so noisy on real renders
+     * that the tree then rarely splits at all and one block mixes, say, an
+     * emitter with empty background. The variance estimate is far less
+     * noisy and tells such regions apart, so a difference in either
+     * splits. */
+    if (differ(sa.n, sa.s, sa.ss, sc.n, sc.s, sc.ss, z) ||
+        differ(sa.n, sa.v, sa.vv, sc.n, sc.v, sc.vv, z)) {
       int rc = push_region(b, a);
       return rc ? rc : push_region(b, c);
     }
-    sums all = {sa.n + sc.n, sa.s + sc.s, sa.ss + sc.ss, sa.v + sc.v};
+    sums all = {sa.n + sc.n, sa.s + sc.s, sa.ss + sc.ss, sa.v + sc.v, sa.vv + sc.vv};
     return add_leaf(b, r, &all);
   }
   sums all = region_sums(e, r.x0, r.y0, r.x1, r.y1);

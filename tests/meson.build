@@ -51,6 +51,7 @@ c_tests += [['test_pass_loop', 'unit', [], 120]]
 # suite estimator-accuracy, which scripts/test.sh leaves out until they pass
 # (scripts/test-estimator-accuracy.sh runs them).
 c_tests += [['test_estimate_accuracy', 'estimator-accuracy', [], 1500]]
+c_tests += [['test_stopping', 'estimator-accuracy', [], 3000]]
 
 # --- image files (image/) ---
 c_tests += [['test_exr_file', 'unit', [], 30]]

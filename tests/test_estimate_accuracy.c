@@ -378,7 +378,9 @@ int main(int argc, char **argv) {
     for (int i = 0; i < num_failures; i++) printf("  %s\n", failures[i]);
     return 1;
   }
-  if (missing) CV_SKIP("%d shared scene(s) not found (CV_SHARED_SCENES); the rest passed", missing);
+  if (missing)
+    CV_SKIP("%d shared scene(s) not found (CV_SHARED_SCENES); %d scene(s) ran and passed", missing,
+            ran);
   printf("all checks passed\n");
   return 0;
 }

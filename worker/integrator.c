@@ -44,12 +44,6 @@ static cv_vec3 offset_origin(const cv_render_context *ctx, cv_vec3 p, cv_vec3 ng
   return v3_add(p, v3_scale(ng, side * ctx->ray_epsilon));
 }
 
-typedef struct path_features {
-  int done;
-  cv_vec3 throughput; /* of the delta bounces before the first smooth hit */
-  cv_vec3 albedo, normal;
-  float depth;
-} path_features;
 
 /* Light sampling at a smooth surface point, MIS-weighted against BSDF
  * sampling unless the light is a delta or the strategy says otherwise. */
@@ -71,26 +65,94 @@ static cv_vec3 next_event(const cv_render_context *ctx, const cv_surface *surf, 
   return v3_scale(v3_mul(f, ls.radiance), w / ls.pdf);
 }
 
+/* The features' random numbers: the colour's seed with this salt, so the
+ * two streams of a sample are independent. */
+#define FEATURE_STREAM 0x9E3779B97F4A7C15ull
+
+/* A camera ray through pixel (x, y), jittered by the next two numbers. */
+static cv_vec3 camera_direction(const cv_render_context *ctx, uint32_t x, uint32_t y,
+                                cv_sampler *rng) {
+  const cv_render_settings *settings = ctx->settings;
+  float jx = cv__sampler_next(rng), jy = cv__sampler_next(rng);
+  float sx = 2.0f * ((float)x + jx) / (float)settings->width - 1.0f;
+  float sy = 1.0f - 2.0f * ((float)y + jy) / (float)settings->height;
+  return v3_normalize(
+      v3_add(ctx->cam_forward, v3_add(v3_scale(ctx->cam_right, sx), v3_scale(ctx->cam_up, sy))));
+}
+
+/* The denoiser's features of one sample: albedo, shading normal and path
+ * length at the first non-delta hit (through mirrors and smooth glass),
+ * the environment's clamped radiance where the ray escapes.
+ *
+ * They are traced along their own camera ray, with their own jitter and
+ * random numbers, not along the colour path: features taken from the
+ * colour's own samples are correlated with its noise (at an edge or on a
+ * texture, the samples that hit the bright side raise both), and the error
+ * estimator, which holds the features fixed (METHOD.md 3), then misses the
+ * error that correlation hides -- measured 2-5x too low on the toy car and
+ * the bunny, right with features from an independent render. One extra
+ * primary ray (plus its delta bounces) per sample buys an estimate that
+ * can be trusted. */
+static void trace_features(const cv_render_context *ctx, uint32_t x, uint32_t y, uint32_t sample,
+                           double features[CV_FEATURE_COUNT]) {
+  const cv_scene *scene = ctx->scene;
+  const cv_render_settings *settings = ctx->settings;
+  cv_sampler rng;
+  cv__sampler_init(&rng, settings->seed ^ FEATURE_STREAM, x, y, sample);
+  cv_vec3 dir = camera_direction(ctx, x, y, &rng), org = ctx->cam_pos;
+  cv_vec3 throughput = v3s(1.0f), albedo = v3s(0.0f), normal = v3s(0.0f);
+  float depth = 0.0f, path_length = 0.0f;
+  for (int d = 1; d <= settings->max_depth; d++) {
+    cv_hit hit;
+    if (!cv__bvh_intersect(scene->bvh, org, dir, 0.0f, INFINITY, &hit)) {
+      cv_vec3 le = scene->environment ? cv__environment_eval(scene->environment, dir) : v3s(0.0f);
+      albedo = v3_mul(throughput, v3_min(le, v3s(1.0f)));
+      normal = v3_neg(dir);
+      depth = ctx->far_depth;
+      break;
+    }
+    cv_surface surf;
+    cv__surface_from_hit(scene, &hit, &surf);
+    path_length += hit.t;
+    cv_vec3 wo = v3_neg(dir);
+    cv_bsdf bsdf;
+    cv__bsdf_init(&bsdf, &surf, wo);
+    depth = path_length;
+    if (cv__bsdf_has_smooth_lobes(&bsdf) || d == settings->max_depth) {
+      albedo = v3_mul(throughput, bsdf.albedo);
+      normal = bsdf.frame.n;
+      break;
+    }
+    cv_bsdf_sample bs;
+    float ul = cv__sampler_next(&rng), u1 = cv__sampler_next(&rng), u2 = cv__sampler_next(&rng);
+    if (!cv__bsdf_sample(&bsdf, wo, ul, u1, u2, &bs)) break;
+    throughput = v3_mul(throughput, bs.weight);
+    if (!v3_is_finite(throughput) || v3_is_zero(throughput)) break;
+    org = offset_origin(ctx, surf.p, surf.ng, bs.wi);
+    dir = bs.wi;
+  }
+  features[CV_FEATURE_ALBEDO + 0] = albedo.x;
+  features[CV_FEATURE_ALBEDO + 1] = albedo.y;
+  features[CV_FEATURE_ALBEDO + 2] = albedo.z;
+  features[CV_FEATURE_NORMAL + 0] = normal.x;
+  features[CV_FEATURE_NORMAL + 1] = normal.y;
+  features[CV_FEATURE_NORMAL + 2] = normal.z;
+  features[CV_FEATURE_DEPTH] = depth;
+}
+
 void cv__trace_sample(const cv_render_context *ctx, uint32_t x, uint32_t y, uint32_t sample,
                       double rgb[3], double features[CV_FEATURE_COUNT]) {
   const cv_scene *scene = ctx->scene;
   const cv_render_settings *settings = ctx->settings;
   cv_sampler rng;
   cv__sampler_init(&rng, settings->seed, x, y, sample);
-
-  float jx = cv__sampler_next(&rng), jy = cv__sampler_next(&rng);
-  float sx = 2.0f * ((float)x + jx) / (float)settings->width - 1.0f;
-  float sy = 1.0f - 2.0f * ((float)y + jy) / (float)settings->height;
-  cv_vec3 dir = v3_normalize(
-      v3_add(ctx->cam_forward, v3_add(v3_scale(ctx->cam_right, sx), v3_scale(ctx->cam_up, sy))));
+  cv_vec3 dir = camera_direction(ctx, x, y, &rng);
   cv_vec3 org = ctx->cam_pos;
 
   cv_vec3 radiance = v3s(0.0f), beta = v3s(1.0f);
   int specular_bounce = 1; /* the camera ray counts as one: emitters seen directly are exact */
   float prev_pdf = 0.0f;
   cv_vec3 prev_p = org;
-  path_features feat = {0, v3s(1.0f), v3s(0.0f), v3s(0.0f), 0.0f};
-  float path_length = 0.0f;
   const cv_light_strategy strategy = settings->strategy;
 
   for (int depth = 1; depth <= settings->max_depth; depth++) {
@@ -107,17 +169,10 @@ void cv__trace_sample(const cv_render_context *ctx, uint32_t x, uint32_t y, uint
         }
         radiance = v3_add(radiance, v3_scale(v3_mul(beta, le), w));
       }
-      if (!feat.done) {
-        feat.done = 1;
-        feat.albedo = v3_mul(feat.throughput, v3_min(le, v3s(1.0f)));
-        feat.normal = v3_neg(dir);
-        feat.depth = ctx->far_depth;
-      }
       break;
     }
     cv_surface surf;
     cv__surface_from_hit(scene, &hit, &surf);
-    path_length += hit.t;
 
     if (!v3_is_zero(surf.emission)) {
       float w = 1.0f;
@@ -135,12 +190,6 @@ void cv__trace_sample(const cv_render_context *ctx, uint32_t x, uint32_t y, uint
     cv_bsdf bsdf;
     cv__bsdf_init(&bsdf, &surf, wo);
     int smooth = cv__bsdf_has_smooth_lobes(&bsdf);
-    if (!feat.done && (smooth || depth == settings->max_depth)) {
-      feat.done = 1;
-      feat.albedo = v3_mul(feat.throughput, bsdf.albedo);
-      feat.normal = bsdf.frame.n;
-      feat.depth = path_length;
-    }
     if (smooth && strategy != CV_STRATEGY_BSDF_ONLY)
       radiance = v3_add(radiance, v3_mul(beta, next_event(ctx, &surf, &bsdf, wo, &rng)));
     if (depth == settings->max_depth) break;
@@ -149,7 +198,6 @@ void cv__trace_sample(const cv_render_context *ctx, uint32_t x, uint32_t y, uint
     float ul = cv__sampler_next(&rng), u1 = cv__sampler_next(&rng), u2 = cv__sampler_next(&rng);
     if (!cv__bsdf_sample(&bsdf, wo, ul, u1, u2, &bs)) break;
     beta = v3_mul(beta, bs.weight);
-    if (!feat.done) feat.throughput = v3_mul(feat.throughput, bs.weight);
     specular_bounce = bs.is_delta;
     prev_pdf = bs.pdf;
     prev_p = surf.p;
@@ -162,15 +210,8 @@ void cv__trace_sample(const cv_render_context *ctx, uint32_t x, uint32_t y, uint
     org = offset_origin(ctx, surf.p, surf.ng, bs.wi);
     dir = bs.wi;
   }
-  if (!feat.done) feat.depth = path_length;
   rgb[0] = radiance.x;
   rgb[1] = radiance.y;
   rgb[2] = radiance.z;
-  features[CV_FEATURE_ALBEDO + 0] = feat.albedo.x;
-  features[CV_FEATURE_ALBEDO + 1] = feat.albedo.y;
-  features[CV_FEATURE_ALBEDO + 2] = feat.albedo.z;
-  features[CV_FEATURE_NORMAL + 0] = feat.normal.x;
-  features[CV_FEATURE_NORMAL + 1] = feat.normal.y;
-  features[CV_FEATURE_NORMAL + 2] = feat.normal.z;
-  features[CV_FEATURE_DEPTH] = feat.depth;
+  trace_features(ctx, x, y, sample, features);
 }
