@@ -1,6 +1,6 @@
 /* bench_estimate.c: what the error estimate costs (`ninja -C build
  * bench-estimate`). The built-in Cornell box at 64 spp, rendered once; then,
- * for every denoiser, the best of three of: commit (the guides), execute
+ * for every denoiser, the best of four of: commit (the guides), execute
  * (the denoise itself), and the estimator (its probe denoises included),
  * in ms per megapixel, and the share of a 64-spp pass that denoise +
  * estimate take beside the render. Prints figures; asserts nothing. */
@@ -55,11 +55,13 @@ int main(int argc, char **argv) {
          "est/exec", "pass share");
   for (const char *const *name = cv_denoiser_names(); *name; name++) {
     double best_commit = 1e30, best_exec = 1e30, best_est = 1e30;
-    for (int round = 0; round < 3; round++) {
-      cv_denoiser *d;
-      cv_estimator *e;
-      float *out = malloc(3 * cv_film_pixels(&film) * sizeof *out);
-      if (!out || cv_denoiser_new(*name, &d, &err) || cv_estimator_new(&e, &err)) return 1;
+    /* One denoiser and estimator for all rounds, as the pass loop keeps
+     * them between passes (the first round pays for fresh pages). */
+    cv_denoiser *d;
+    cv_estimator *e;
+    float *out = malloc(3 * cv_film_pixels(&film) * sizeof *out);
+    if (!out || cv_denoiser_new(*name, &d, &err) || cv_estimator_new(&e, &err)) return 1;
+    for (int round = 0; round < 4; round++) {
       cv_denoise_guides g = cv_denoise_guides_of_film(&film);
       double a = now();
       if (cv_denoiser_commit(d, &g, &err)) return 1;
@@ -71,10 +73,10 @@ int main(int argc, char **argv) {
       if (b - a < best_commit) best_commit = b - a;
       if (c - b < best_exec) best_exec = c - b;
       if (dd - c < best_est) best_est = dd - c;
-      cv_estimator_release(e);
-      cv_denoiser_release(d);
-      free(out);
     }
+    cv_estimator_release(e);
+    cv_denoiser_release(d);
+    free(out);
     double analysis = best_commit + best_exec + best_est;
     printf("  %-11s %7.0f ms %7.0f ms %8.0f ms %9.2fx %12.1f%%   (ms per MP: %.0f / %.0f / %.0f)\n",
            *name, best_commit * 1e3, best_exec * 1e3, best_est * 1e3, best_est / best_exec,
