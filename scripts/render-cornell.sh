@@ -6,5 +6,5 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/install-deps.sh build
 scripts/build.sh
-build/cli/converge render cornell-box --goal relmse=0.001 --spp 4096 --width 512 --height 512 \
+build/cli/converge render cornell-box --goal relmse=0.0002 --spp 4096 --width 512 --height 512 \
   -o cornell-box.exr "$@"
