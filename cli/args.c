@@ -67,22 +67,43 @@ int cv__parse_vec3(const char *cmd, const char *name, const char *text, int allo
   return -1;
 }
 
-int cv__parse_name_value(const char *cmd, const char *flag, const char *text, char *name,
-                         size_t size, double *value) {
+int cv__param_list_add(const char *cmd, cv__param_list *list, const char *text) {
+  if (list->count >= CV__MAX_PARAMS) {
+    fprintf(stderr, "%s: at most %d --param options\n", cmd, CV__MAX_PARAMS);
+    return -1;
+  }
   const char *eq = strchr(text, '=');
   if (!eq || eq == text) {
-    fprintf(stderr, "%s: %s must be NAME=VALUE, got '%s'\n", cmd, flag, text);
+    fprintf(stderr, "%s: --param must be NAME=VALUE, got '%s'\n", cmd, text);
     return -1;
   }
   size_t len = (size_t)(eq - text);
-  if (len >= size) {
-    fprintf(stderr, "%s: %s name '%.*s' is too long (max %zu characters)\n", cmd, flag, (int)len,
-            text, size - 1);
+  char *name = list->items[list->count].name;
+  if (len >= CV__MAX_PARAM_NAME) {
+    fprintf(stderr, "%s: --param name '%.*s' is too long (max %d characters)\n", cmd, (int)len,
+            text, CV__MAX_PARAM_NAME - 1);
     return -1;
   }
   memcpy(name, text, len);
   name[len] = '\0';
-  char label[128];
-  snprintf(label, sizeof label, "%s %s", flag, name);
-  return cv__parse_double(cmd, label, eq + 1, value);
+  char label[CV__MAX_PARAM_NAME + 16];
+  snprintf(label, sizeof label, "--param %s", name);
+  if (cv__parse_double(cmd, label, eq + 1, &list->items[list->count].value)) return -1;
+  list->count++;
+  return 0;
+}
+
+int cv__param_list_apply(const char *cmd, const cv__param_list *list,
+                         int (*set)(void *obj, const char *name, double value, cv_error *err),
+                         void *obj) {
+  for (int i = 0; i < list->count; i++) {
+    cv_error err = {0};
+    if (set(obj, list->items[i].name, list->items[i].value, &err)) {
+      char buf[CV_ERROR_MESSAGE_MAX + 300];
+      fprintf(stderr, "%s: --param %s=%g: %s\n", cmd, list->items[i].name, list->items[i].value,
+              cv_error_format(&err, buf, sizeof buf));
+      return -1;
+    }
+  }
+  return 0;
 }

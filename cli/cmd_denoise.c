@@ -16,9 +16,6 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define MAX_PARAMS 32
-#define MAX_PARAM_NAME 64
-
 static const char cmd_name[] = "converge denoise";
 
 static void denoise_usage(FILE *out) {
@@ -44,19 +41,13 @@ static void denoise_usage(FILE *out) {
   fprintf(out, "\n");
 }
 
-typedef struct denoise_param {
-  char name[MAX_PARAM_NAME];
-  double value;
-} denoise_param;
-
 typedef struct denoise_args {
   const char *input;
   const char *output;
   const char *denoiser; /* NULL = the default */
   int threads;
   int quiet;
-  int num_params;
-  denoise_param params[MAX_PARAMS];
+  cv__param_list params;
 } denoise_args;
 
 enum { OPT_DENOISER = 256, OPT_THREADS, OPT_PARAM };
@@ -90,14 +81,7 @@ static int parse_args(int argc, char **argv, denoise_args *a) {
         a->threads = (int)v;
         break;
       case OPT_PARAM:
-        if (a->num_params >= MAX_PARAMS) {
-          fprintf(stderr, "%s: at most %d --param options\n", cmd_name, MAX_PARAMS);
-          return 2;
-        }
-        if (cv__parse_name_value(cmd_name, "--param", optarg, a->params[a->num_params].name,
-                                 MAX_PARAM_NAME, &a->params[a->num_params].value))
-          return 2;
-        a->num_params++;
+        if (cv__param_list_add(cmd_name, &a->params, optarg)) return 2;
         break;
       case 'q':
         a->quiet = 1;
@@ -162,14 +146,14 @@ static int build_output(const cv_image *in, const denoise_args *a, const char *d
     if (cv_image_set_attribute(out, in->attributes[i].name, in->attributes[i].value))
       goto no_attribute;
   if (cv_image_set_attribute(out, "converge:denoiser", denoiser)) goto no_attribute;
-  if (a->num_params > 0) {
+  if (a->params.count > 0) {
     /* "name=value ..." with %.17g, so the run can be repeated exactly. */
     char text[sizeof out->attributes[0].value];
     size_t len = 0;
     text[0] = '\0';
-    for (int i = 0; i < a->num_params && len < sizeof text; i++)
+    for (int i = 0; i < a->params.count && len < sizeof text; i++)
       len += (size_t)snprintf(text + len, sizeof text - len, "%s%s=%.17g", i ? " " : "",
-                              a->params[i].name, a->params[i].value);
+                              a->params.items[i].name, a->params.items[i].value);
     if (len >= sizeof text || cv_image_set_attribute(out, "converge:denoiser_params", text))
       goto no_attribute;
   }
@@ -186,6 +170,10 @@ no_attribute:
   return 1;
 }
 
+static int set_denoiser_param(void *d, const char *name, double value, cv_error *err) {
+  return cv_denoiser_set_param(d, name, value, err);
+}
+
 int cv_cmd_denoise(int argc, char **argv) {
   denoise_args a;
   int rc = parse_args(argc, argv, &a);
@@ -200,14 +188,9 @@ int cv_cmd_denoise(int argc, char **argv) {
     return err.code == CV_ENOMEM ? 1 : 2;
   }
   cv_denoiser_set_threads(d, a.threads);
-  for (int i = 0; i < a.num_params; i++) {
-    cv_error_clear(&err);
-    if (cv_denoiser_set_param(d, a.params[i].name, a.params[i].value, &err)) {
-      fprintf(stderr, "%s: --param %s=%g: %s\n", cmd_name, a.params[i].name, a.params[i].value,
-              cv_error_format(&err, buf, sizeof buf));
-      cv_denoiser_release(d);
-      return 2;
-    }
+  if (cv__param_list_apply(cmd_name, &a.params, set_denoiser_param, d)) {
+    cv_denoiser_release(d);
+    return 2;
   }
   const char *name = cv_denoiser_name(d);
 

@@ -14,9 +14,6 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define MAX_PARAMS 32
-#define MAX_PARAM_NAME 64
-
 static const char cmd_name[] = "converge estimate";
 
 static void estimate_usage(FILE *out) {
@@ -41,9 +38,8 @@ static void estimate_usage(FILE *out) {
 
 typedef struct estimate_args {
   const char *input, *output, *denoiser;
-  int threads, quiet, json, num_params;
-  char param_names[MAX_PARAMS][MAX_PARAM_NAME];
-  double param_values[MAX_PARAMS];
+  int threads, quiet, json;
+  cv__param_list params;
 } estimate_args;
 
 enum { OPT_DENOISER = 256, OPT_THREADS, OPT_PARAM, OPT_JSON };
@@ -77,14 +73,7 @@ static int parse_args(int argc, char **argv, estimate_args *a) {
         a->threads = (int)v;
         break;
       case OPT_PARAM:
-        if (a->num_params >= MAX_PARAMS) {
-          fprintf(stderr, "%s: at most %d --param options\n", cmd_name, MAX_PARAMS);
-          return 2;
-        }
-        if (cv__parse_name_value(cmd_name, "--param", optarg, a->param_names[a->num_params],
-                                 MAX_PARAM_NAME, &a->param_values[a->num_params]))
-          return 2;
-        a->num_params++;
+        if (cv__param_list_add(cmd_name, &a->params, optarg)) return 2;
         break;
       case OPT_JSON:
         a->json = 1;
@@ -114,6 +103,10 @@ static int parse_args(int argc, char **argv, estimate_args *a) {
   return 0;
 }
 
+static int set_analysis_param(void *a, const char *name, double value, cv_error *err) {
+  return cv_analysis_set_param(a, name, value, err);
+}
+
 int cv_cmd_estimate(int argc, char **argv) {
   estimate_args a;
   int rc = parse_args(argc, argv, &a);
@@ -126,14 +119,9 @@ int cv_cmd_estimate(int argc, char **argv) {
     fprintf(stderr, "%s: %s\n", cmd_name, cv_error_format(&err, buf, sizeof buf));
     return err.code == CV_ENOMEM ? 1 : 2;
   }
-  for (int i = 0; i < a.num_params; i++) {
-    cv_error_clear(&err);
-    if (cv_analysis_set_param(analysis, a.param_names[i], a.param_values[i], &err)) {
-      fprintf(stderr, "%s: --param %s=%g: %s\n", cmd_name, a.param_names[i], a.param_values[i],
-              cv_error_format(&err, buf, sizeof buf));
-      cv_analysis_release(analysis);
-      return 2;
-    }
+  if (cv__param_list_apply(cmd_name, &a.params, set_analysis_param, analysis)) {
+    cv_analysis_release(analysis);
+    return 2;
   }
   cv_image in;
   cv_film film;

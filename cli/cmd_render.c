@@ -99,9 +99,6 @@ enum {
   OPT_PARAM,
 };
 
-#define MAX_PARAMS 32
-#define MAX_PARAM_NAME 64
-
 typedef struct render_args {
   const char *scene;
   const char *output;
@@ -114,9 +111,7 @@ typedef struct render_args {
   cv_goal goal;
   double max_seconds;
   const char *denoiser;
-  int num_params;
-  char param_names[MAX_PARAMS][MAX_PARAM_NAME];
-  double param_values[MAX_PARAMS];
+  cv__param_list params;
 } render_args;
 
 /* Returns 0, or the exit code to stop with. */
@@ -245,14 +240,7 @@ static int parse_args(int argc, char **argv, render_args *a) {
         a->denoiser = optarg;
         break;
       case OPT_PARAM:
-        if (a->num_params >= MAX_PARAMS) {
-          fprintf(stderr, "%s: at most %d --param options\n", cmd_name, MAX_PARAMS);
-          return 2;
-        }
-        if (cv__parse_name_value(cmd_name, "--param", optarg, a->param_names[a->num_params],
-                                 MAX_PARAM_NAME, &a->param_values[a->num_params]))
-          return 2;
-        a->num_params++;
+        if (cv__param_list_add(cmd_name, &a->params, optarg)) return 2;
         break;
       case 'q':
         a->quiet = 1;
@@ -354,6 +342,10 @@ static void print_pass(const cv_pass_loop *loop) {
           pct, r->goal_value, r->goal_se, left);
 }
 
+static int set_loop_param(void *loop, const char *name, double value, cv_error *err) {
+  return cv_pass_loop_set_param(loop, name, value, err);
+}
+
 int cv_cmd_render(int argc, char **argv) {
   render_args a;
   int rc = parse_args(argc, argv, &a);
@@ -375,14 +367,9 @@ int cv_cmd_render(int argc, char **argv) {
     fprintf(stderr, "converge render: %s\n", cv_error_format(&err, buf, sizeof buf));
     return err.code == CV_ENOMEM ? 1 : 2;
   }
-  for (int i = 0; i < a.num_params; i++) {
-    cv_error_clear(&err);
-    if (cv_pass_loop_set_param(loop, a.param_names[i], a.param_values[i], &err)) {
-      fprintf(stderr, "converge render: --param %s=%g: %s\n", a.param_names[i], a.param_values[i],
-              cv_error_format(&err, buf, sizeof buf));
-      cv_pass_loop_release(loop);
-      return 2;
-    }
+  if (cv__param_list_apply(cmd_name, &a.params, set_loop_param, loop)) {
+    cv_pass_loop_release(loop);
+    return 2;
   }
 
   double t0 = cv_now();
