@@ -1,9 +1,10 @@
 /* analysis.c: denoise, then estimate (cv_analysis.h). */
 #include "cv_analysis.h"
 
+#include "monotonic.h"
+
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
 
 struct cv_analysis {
   cv_denoiser *denoiser;
@@ -13,12 +14,6 @@ struct cv_analysis {
   int have_run;
   double denoise_seconds, estimate_seconds;
 };
-
-static double now(void) {
-  struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
 
 int cv_analysis_new(const char *denoiser, int threads, cv_analysis **out, cv_error *err) {
   if (!out) return cv_error_set(err, CV_EINVAL, NULL, 0, "analysis: no output pointer");
@@ -59,7 +54,7 @@ int cv_analysis_run(cv_analysis *a, const cv_film *film, cv_error *err) {
                           film->width, film->height);
     a->pixels = pixels;
   }
-  double t0 = now();
+  double t0 = cv__monotonic_seconds();
   cv_denoise_guides g = cv_denoise_guides_of_film(film);
   int rc = cv_denoiser_commit(a->denoiser, &g, err);
   if (rc == CV_OK) {
@@ -69,11 +64,11 @@ int cv_analysis_run(cv_analysis *a, const cv_film *film, cv_error *err) {
                           cv_denoiser_name(a->denoiser), cv_strerror(rc));
   }
   if (rc) return rc;
-  double t1 = now();
+  double t1 = cv__monotonic_seconds();
   rc = cv_estimator_run(a->estimator, film, a->denoiser, a->denoised, err);
   if (rc) return rc;
   a->denoise_seconds = t1 - t0;
-  a->estimate_seconds = now() - t1;
+  a->estimate_seconds = cv__monotonic_seconds() - t1;
   a->have_run = 1;
   return CV_OK;
 }

@@ -1,11 +1,12 @@
 /* pass_loop.c: plan, analyse, decide (cv_pass_loop.h). */
 #include "cv_pass_loop.h"
 
+#include "monotonic.h"
+
 #include <math.h>
 #include <stdatomic.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
 
 #define DEFAULT_MIN_DECISION_SPP 64
 #define DEFAULT_AIM 0.8
@@ -35,12 +36,6 @@ struct cv_pass_loop {
   cv_pass_record *history;
   size_t num_history, history_capacity;
 };
-
-static double now(void) {
-  struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
 
 int cv_pass_loop_new(const cv_pass_loop_config *config, cv_pass_loop **out, cv_error *err) {
   if (!config || !out) return cv_error_set(err, CV_EINVAL, NULL, 0, "pass loop: no config");
@@ -83,7 +78,7 @@ int cv_pass_loop_next(cv_pass_loop *l, uint32_t *begin, uint32_t *end) {
   if (l->stop != CV_STOP_RUNNING) return 0;
   if (!l->started) {
     l->started = 1;
-    l->start_time = now();
+    l->start_time = cv__monotonic_seconds();
   }
   *begin = l->done_spp;
   *end = l->planned_end;
@@ -128,7 +123,7 @@ static double fitted_slope(const cv_pass_loop *l) {
 static void decide(cv_pass_loop *l, cv_pass_record *rec) {
   const cv_goal *g = &l->cfg.goal;
   uint32_t n = l->done_spp;
-  double elapsed = now() - l->start_time;
+  double elapsed = cv__monotonic_seconds() - l->start_time;
   if (g->metric == CV_GOAL_SPP) {
     l->stop = CV_STOP_SAMPLE_CAP;
     return;
@@ -224,7 +219,7 @@ int cv_pass_loop_finish(cv_pass_loop *l, const cv_moments *merged, double render
     l->stop = CV_STOP_CANCELLED;
   else
     decide(l, &r);
-  r.seconds = now() - l->start_time;
+  r.seconds = cv__monotonic_seconds() - l->start_time;
   rc = push_record(l, &r);
   if (rc) return cv_error_set(err, rc, NULL, 0, "pass loop: no memory for the history");
   return CV_OK;
