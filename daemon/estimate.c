@@ -297,6 +297,16 @@ static void relative_entries(cv_estimator *e, const cv_film *film, const float *
       }
       e->rel_sure[j] = sure / norm;
       e->rel_var[j] = var / norm;
+      if (d > 0.0 && y - sqrt(v) >= 0.5 * d) {
+        /* y a standard error above d / 2 says mu >= d / 2, and then
+         * (d - mu)^2 <= mu^2: the RelSE is at most 1. Where the denoiser
+         * has darkened a bright, heavy-tailed pixel (a thin highlight,
+         * a light's anti-aliased edge), SURE over d^2 alone reads tens or
+         * hundreds, and a handful of such entries set a whole block's
+         * mean (the lamp 3x, Cornell boxes 1.5-2.8x over at 16 spp). */
+        if (e->rel_sure[j] > 1.0) e->rel_sure[j] = 1.0;
+        if (e->rel_var[j] > 1.0) e->rel_var[j] = 1.0;
+      }
       e->outlier[j] = diff2 > t2 * (v + var) ? ENTRY_OUTLIER : ENTRY_BLOCK;
       outliers += e->outlier[j] == ENTRY_OUTLIER;
       noisy += v / (y * y + eps);

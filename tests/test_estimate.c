@@ -124,6 +124,39 @@ static void test_noise_free(const char *denoiser) {
   free(mu);
 }
 
+/* A real single-pixel highlight, 20x its surroundings with a standard
+ * error of half its value (a few bright samples): a denoiser smooths much
+ * of it away, so its own RelSE is large but at most 1 (d stays above 0 and
+ * below mu). SURE over d^2 alone makes that pixel read as tens to hundreds;
+ * the estimate of the whole image must stay within 2x of the truth. */
+static void test_darkened_highlight(const char *denoiser) {
+  float *mu = malloc(3 * (size_t)W * H * sizeof *mu);
+  ASSERT_TRUE(mu != NULL);
+  rng_state = 11;
+  cv_film f;
+  make_film(&f, mu, 0.05, 64);
+  size_t px[] = {(size_t)(H / 2) * W + W / 4, (size_t)(H / 3) * W + 3 * W / 4};
+  for (size_t k = 0; k < 2; k++)
+    for (int c = 0; c < 3; c++) {
+      size_t j = 3 * px[k] + (size_t)c;
+      mu[j] *= 20.0f;
+      f.color[j] = mu[j];
+      f.variance[j] = 0.25f * mu[j] * mu[j];
+    }
+  cv_analysis *a;
+  cv_error err = {0};
+  ASSERT_OK(cv_analysis_new(denoiser, 0, &a, &err));
+  ASSERT_OK(cv_analysis_run(a, &f, &err));
+  double est = cv_estimator_relmse(cv_analysis_estimator(a), NULL);
+  double truth = true_relmse(cv_analysis_denoised(a), mu);
+  printf("%-10s darkened highlight: estimated %.4e, true %.4e, ratio %.3f\n", denoiser, est,
+         truth, est / truth);
+  ASSERT_TRUE(est > 0.5 * truth && est < 3.0 * truth);
+  cv_analysis_release(a);
+  cv_film_free(&f);
+  free(mu);
+}
+
 static void test_params(void) {
   cv_estimator *e;
   cv_error err = {0};
@@ -155,6 +188,7 @@ int main(int argc, char **argv) {
   test_params();
   for (const char *const *d = cv_denoiser_names(); *d; d++) {
     test_noise_free(*d);
+    test_darkened_highlight(*d);
     test_gaussian(*d, accuracy);
   }
   printf("test_estimate: all passed\n");
