@@ -29,7 +29,7 @@ typedef struct cv__block {
   size_t count;     /* non-outlier entries */
   double mean_sure; /* their mean relative SURE */
   double mean_var;  /* their mean relative variance */
-  double se_sure;   /* standard error of mean_sure (entries taken as independent) */
+  double se_sure;   /* standard error of mean_sure, from 4x4-pixel tile means (kdtree.c) */
 } cv__block;
 
 /* Splits the image into leaves (METHOD.md 8.4): halve the longer side;

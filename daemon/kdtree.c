@@ -18,26 +18,51 @@
 typedef struct sums {
   size_t n;
   double s, ss, v, vv; /* sums of rel SURE, its square, rel var, its square */
+  /* Per TILE x TILE tile t of the region with n_t entries and SURE sum S_t:
+   * the sums of S_t^2, S_t n_t and n_t^2, and the number of tiles. */
+  double tss, tsn, tnn;
+  size_t tiles;
 } sums;
 
+/* The tile of the cluster standard error (se2_clustered): neighbouring
+ * entries are not independent -- a pixel's three channels share its
+ * samples, and the denoiser mixes every pixel's noise into its neighbours'
+ * SURE -- so the entries' own spread understates the uncertainty of a
+ * block mean several times; means over small tiles are far closer to
+ * independent. */
+#define TILE 4
+
 static sums region_sums(const cv__entries *e, int x0, int y0, int x1, int y1) {
-  sums r = {0, 0.0, 0.0, 0.0, 0.0};
-  for (int y = y0; y < y1; y++) {
-    size_t row = (size_t)y * (size_t)e->width;
-    for (int x = x0; x < x1; x++) {
-      size_t j = 3 * (row + (size_t)x);
-      for (int c = 0; c < 3; c++) {
-        if (e->outlier[j + c]) continue;
-        double s = e->rel_sure[j + c];
-        r.n++;
-        r.s += s;
-        r.ss += s * s;
-        double v = e->rel_var[j + c];
-        r.v += v;
-        r.vv += v * v;
+  sums r = {0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0};
+  for (int ty = y0; ty < y1; ty += TILE)
+    for (int tx = x0; tx < x1; tx += TILE) {
+      size_t tn = 0;
+      double ts = 0.0;
+      int ye = ty + TILE < y1 ? ty + TILE : y1, xe = tx + TILE < x1 ? tx + TILE : x1;
+      for (int y = ty; y < ye; y++) {
+        size_t row = (size_t)y * (size_t)e->width;
+        for (int x = tx; x < xe; x++) {
+          size_t j = 3 * (row + (size_t)x);
+          for (int c = 0; c < 3; c++) {
+            if (e->outlier[j + c]) continue;
+            double s = e->rel_sure[j + c];
+            tn++;
+            ts += s;
+            r.ss += s * s;
+            double v = e->rel_var[j + c];
+            r.v += v;
+            r.vv += v * v;
+          }
+        }
       }
+      if (!tn) continue;
+      r.n += tn;
+      r.s += ts;
+      r.tss += ts * ts;
+      r.tsn += ts * (double)tn;
+      r.tnn += (double)tn * (double)tn;
+      r.tiles++;
     }
-  }
   return r;
 }
 
@@ -58,6 +83,17 @@ static int differ(size_t na, double sa, double ssa, size_t nc, double sc, double
   double se2 = se2_of(na, sa, ssa) + se2_of(nc, sc, ssc);
   double diff = fabs(mean_of(na, sa) - mean_of(nc, sc));
   return se2 > 0.0 ? diff > z * sqrt(se2) : diff > 0.0;
+}
+
+/* Squared standard error of the mean SURE from the tiles' sums (the
+ * cluster-robust form of a ratio mean): T/(T-1) sum_t (S_t - M n_t)^2 / N^2.
+ * With a single tile, the entries' own spread is all there is. */
+static double se2_clustered(const sums *r) {
+  if (r->tiles < 2) return se2_of(r->n, r->s, r->ss);
+  double n = (double)r->n, m = r->s / n;
+  double dev = r->tss - 2.0 * m * r->tsn + m * m * r->tnn;
+  double t = (double)r->tiles;
+  return dev > 0.0 ? t / (t - 1.0) * dev / (n * n) : 0.0;
 }
 
 typedef struct region {
@@ -101,7 +137,7 @@ static int add_leaf(builder *b, region r, const sums *s) {
   k->count = s->n;
   k->mean_sure = mean_of(s->n, s->s);
   k->mean_var = mean_of(s->n, s->v);
-  k->se_sure = sqrt(se2_of(s->n, s->s, s->ss));
+  k->se_sure = sqrt(se2_clustered(s));
   return CV_OK;
 }
 
@@ -137,7 +173,9 @@ static int visit(builder *b, region r) {
       int rc = push_region(b, a);
       return rc ? rc : push_region(b, c);
     }
-    sums all = {sa.n + sc.n, sa.s + sc.s, sa.ss + sc.ss, sa.v + sc.v, sa.vv + sc.vv};
+    sums all = {sa.n + sc.n,   sa.s + sc.s,         sa.ss + sc.ss,   sa.v + sc.v,
+                sa.vv + sc.vv, sa.tss + sc.tss,     sa.tsn + sc.tsn, sa.tnn + sc.tnn,
+                sa.tiles + sc.tiles};
     return add_leaf(b, r, &all);
   }
   sums all = region_sums(e, r.x0, r.y0, r.x1, r.y1);
