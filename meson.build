@@ -10,6 +10,11 @@ project('converge', 'c',
 cc = meson.get_compiler('c')
 # Math functions never report through errno here, so let sqrtf inline.
 add_project_arguments('-D_GNU_SOURCE', '-fno-math-errno', language: 'c')
+# A fuzzing build (clang) instruments every library for coverage; only the
+# fuzz targets link libFuzzer's main (tests/meson.build).
+if get_option('fuzzers')
+  add_project_arguments('-fsanitize=fuzzer-no-link', language: 'c')
+endif
 
 m_dep = cc.find_library('m')
 threads_dep = dependency('threads')
@@ -26,6 +31,7 @@ png_dep = dependency('libpng')
 jpeg_dep = dependency('libjpeg')
 microhttpd_dep = dependency('libmicrohttpd')
 sqlite_dep = dependency('sqlite3')
+sodium_dep = dependency('libsodium')
 
 subdir('proto')
 subdir('image')

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Configures (once) and builds converge into build/ (release) and, with
-# --asan, build-asan/ (address + undefined sanitizers). Idempotent.
+# --asan, build-asan/ (address + undefined sanitizers) and build-fuzz/ (the
+# libFuzzer targets only, clang with the same sanitizers). Idempotent.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 configure() { # dir, meson options...
@@ -12,4 +13,7 @@ ninja -C build >/dev/null
 if [ "${1:-}" = "--asan" ]; then
   configure build-asan --buildtype=debugoptimized -Db_sanitize=address,undefined -Db_lundef=false -Db_lto=false
   ninja -C build-asan >/dev/null
+  CC=clang configure build-fuzz -Dfuzzers=true --buildtype=debugoptimized \
+    -Db_sanitize=address,undefined -Db_lundef=false -Db_lto=false
+  ninja -C build-fuzz fuzzers >/dev/null
 fi

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs what the tests need, builds release and sanitizer builds, runs
-# every test suite in both, and ends with the line "N passed, N failed".
+# every test suite in both and the fuzzers for a bounded time, and ends with
+# the line "N passed, N failed".
 set -uo pipefail
 cd "$(dirname "$0")/.."
 scripts/install-deps.sh test || { echo "0 passed, 1 failed"; exit 1; }
@@ -16,7 +17,10 @@ meson test -C build --print-errorlogs --num-processes 2 --no-suite estimator-acc
 # The sanitizer build is slower: give its tests more time.
 meson test -C build-asan --print-errorlogs --num-processes 2 --timeout-multiplier 4 \
   --no-suite estimator-accuracy || status=1
-python3 - build/meson-logs/testlog.json build-asan/meson-logs/testlog.json <<'PY'
+# The fuzzers, about a minute each on a copy of their kept corpus.
+meson test -C build-fuzz --print-errorlogs --no-rebuild --suite fuzz || status=1
+python3 - build/meson-logs/testlog.json build-asan/meson-logs/testlog.json \
+  build-fuzz/meson-logs/testlog.json <<'PY'
 import json, sys
 counts = {"passed": 0, "failed": 0, "skipped": 0}
 for path in sys.argv[1:]:

@@ -21,6 +21,8 @@ c_tests = []
 
 # --- moments and errors (proto/) ---
 c_tests += [['test_moments', 'unit', [], 30]]
+c_tests += [['test_auth', 'unit', [auth_dep], 60]]
+c_tests += [['test_wire', 'unit', [], 60]]
 
 # --- renderer core (worker/: integrator, BSDF, lights, environment) ---
 c_tests += [['test_bsdf', 'unit', [], 60]]
@@ -84,3 +86,22 @@ endforeach
 test('test_estimate_gaussian', executable('test_estimate_gaussian', 'test_estimate.c',
     include_directories: test_inc, dependencies: [denoise_dep, estimate_dep]),
   args: ['--accuracy'], suite: 'estimator-accuracy', env: test_env, timeout: 120)
+
+# libFuzzer targets (-Dfuzzers=true, clang): suite fuzz, each run for a
+# bounded time (CV_FUZZ_SECONDS, default 60) on a copy of its kept corpus
+# in tests/data/fuzz/<name>. scripts/test.sh builds them in build-fuzz/.
+if get_option('fuzzers')
+  fuzz_seconds = run_command('sh', '-c', 'echo ${CV_FUZZ_SECONDS:-60}', check: true).stdout().strip()
+  fuzz_targets = [['fuzz_wire', 'wire', [proto_dep]]]
+  fuzz_exes = []
+  foreach f : fuzz_targets
+    exe = executable(f[0], f[0] + '.c', include_directories: test_inc, dependencies: f[2],
+      c_args: ['-fsanitize=fuzzer'], link_args: ['-fsanitize=fuzzer'])
+    test(f[0], find_program('run_fuzzer.sh'),
+      args: [exe, meson.current_source_dir() / 'data' / 'fuzz' / f[1], fuzz_seconds],
+      suite: 'fuzz', timeout: fuzz_seconds.to_int() + 120)
+    fuzz_exes += exe
+  endforeach
+  # `ninja fuzzers` builds only these (scripts/build.sh), not the whole tree.
+  alias_target('fuzzers', fuzz_exes)
+endif
