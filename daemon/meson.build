@@ -27,3 +27,10 @@ estimate_lib = static_library('cv_estimate', 'estimate.c', 'kdtree.c', 'analysis
   dependencies: [denoise_dep, ncx2_dep, jansson_dep, m_dep])
 estimate_dep = declare_dependency(link_with: estimate_lib, include_directories: daemon_inc,
   dependencies: [denoise_dep, ncx2_dep, jansson_dep, m_dep])
+
+# The coordinator's frame merge (units in sample-range order per tile) and
+# its checkpoint files.
+merge_lib = static_library('cv_merge', 'merge.c', include_directories: daemon_inc,
+  dependencies: [proto_dep])
+merge_dep = declare_dependency(link_with: merge_lib, include_directories: daemon_inc,
+  dependencies: [proto_dep])

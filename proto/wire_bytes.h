@@ -76,7 +76,4 @@ static inline void cv__ww_bytes(cv_wire_buf *b, const void *p, size_t n) {
 /* Makes room for n more bytes. Returns 0 or CV_ENOMEM. */
 int cv__wire_buf_reserve(cv_wire_buf *b, size_t n);
 
-/* CRC-32C (Castagnoli) of data, continuing from crc (start with 0). */
-uint32_t cv__crc32c(uint32_t crc, const unsigned char *data, size_t len);
-
 #endif

@@ -1,6 +1,7 @@
 /* wire_frame.c: frames of the wire protocol (cv_wire.h): the header, its
  * limits, the CRC-32C, and the incremental reader. */
 #include "cv_wire.h"
+#include "cv_crc32c.h"
 #include "wire_bytes.h"
 
 #include <stdlib.h>
@@ -56,25 +57,6 @@ int cv__wire_buf_reserve(cv_wire_buf *b, size_t n) {
   return CV_OK;
 }
 
-/* The table of the reflected Castagnoli polynomial, built on first use
- * (a data race on first use writes the same values; it is read-only after). */
-static uint32_t crc_table[256];
-static int crc_ready;
-
-uint32_t cv__crc32c(uint32_t crc, const unsigned char *data, size_t len) {
-  if (!__atomic_load_n(&crc_ready, __ATOMIC_ACQUIRE)) {
-    for (uint32_t i = 0; i < 256; i++) {
-      uint32_t c = i;
-      for (int k = 0; k < 8; k++) c = (c >> 1) ^ (0x82F63B78u & (0u - (c & 1u)));
-      crc_table[i] = c;
-    }
-    __atomic_store_n(&crc_ready, 1, __ATOMIC_RELEASE);
-  }
-  crc = ~crc;
-  for (size_t i = 0; i < len; i++) crc = crc_table[(crc ^ data[i]) & 0xFFu] ^ (crc >> 8);
-  return ~crc;
-}
-
 int cv_wire_header_decode(const unsigned char bytes[CV_WIRE_HEADER_BYTES], cv_wire_header *out,
                           cv_error *err) {
   if (memcmp(bytes, CV_WIRE_MAGIC, 4) != 0)
@@ -128,8 +110,8 @@ int cv_wire_reader_push(cv_wire_reader *r, const unsigned char *data, size_t len
   at += n;
   *used = at;
   if (r->payload_len < r->header.length) return 0;
-  uint32_t crc = cv__crc32c(0, r->head, 12);
-  crc = cv__crc32c(crc, r->payload, r->payload_len);
+  uint32_t crc = cv_crc32c(0, r->head, 12);
+  crc = cv_crc32c(crc, r->payload, r->payload_len);
   if (crc != r->header.crc)
     return cv_error_set(err, CV_EPARSE, "frame", 0,
                         "%s frame checksum %08x, the bytes give %08x (corrupt or truncated)",

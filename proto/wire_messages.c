@@ -2,6 +2,7 @@
  * field list each, encoded and decoded by the same pair of functions per
  * type so the two sides cannot drift apart. */
 #include "cv_wire.h"
+#include "cv_crc32c.h"
 #include "wire_bytes.h"
 
 #include <math.h>
@@ -224,8 +225,8 @@ int cv_wire_encode(const cv_wire_msg *msg, cv_wire_buf *out, cv_error *err) {
   cv__ww_uint(out, CV_WIRE_VERSION, 2);
   cv__ww_uint(out, msg->type, 2);
   cv__ww_uint(out, payload, 4);
-  uint32_t crc = cv__crc32c(0, out->data + start, 12);
-  crc = cv__crc32c(crc, out->data + start + CV_WIRE_HEADER_BYTES, payload);
+  uint32_t crc = cv_crc32c(0, out->data + start, 12);
+  crc = cv_crc32c(crc, out->data + start + CV_WIRE_HEADER_BYTES, payload);
   cv__ww_uint(out, crc, 4);
   out->len = end;
   return CV_OK;

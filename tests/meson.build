@@ -23,6 +23,7 @@ c_tests = []
 c_tests += [['test_moments', 'unit', [], 30]]
 c_tests += [['test_auth', 'unit', [auth_dep], 60]]
 c_tests += [['test_wire', 'unit', [], 60]]
+c_tests += [['test_merge', 'unit', [merge_dep], 120]]
 
 # --- renderer core (worker/: integrator, BSDF, lights, environment) ---
 c_tests += [['test_bsdf', 'unit', [], 60]]

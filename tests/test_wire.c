@@ -5,6 +5,7 @@
  * refused with a message naming what was wrong; moment pixels round-trip
  * at float precision and bad ones are refused. */
 #include "cv_test.h"
+#include "cv_crc32c.h"
 #include "cv_wire.h"
 
 #include <math.h>
@@ -412,6 +413,14 @@ static void test_bad_payloads(void) {
 }
 
 /* The payload limits PROTOCOL.md documents, type by type. */
+/* CRC-32C's check value (RFC 3720 B.4 / the Castagnoli catalogue). */
+static void test_crc(void) {
+  ASSERT_EQ(cv_crc32c(0, "123456789", 9), 0xE3069283u);
+  ASSERT_EQ(cv_crc32c(cv_crc32c(0, "1234", 4), "56789", 5), 0xE3069283u);
+  unsigned char zeros[32] = {0};
+  ASSERT_EQ(cv_crc32c(0, zeros, 32), 0x8A9136AAu);
+}
+
 static void test_limits(void) {
   static const uint32_t documented[CV_MSG_TYPE_MAX + 1] = {
       0, 100, 32, 32, 48, 257, 2, 4456, 5767204, 8, 2052, 32, 1048628, 261, 0};
@@ -514,6 +523,7 @@ int main(int argc, char **argv) {
   test_stream();
   test_bad_frames();
   test_bad_payloads();
+  test_crc();
   test_limits();
   test_pixels();
   printf("test_wire: all passed\n");
