@@ -34,3 +34,19 @@ merge_lib = static_library('cv_merge', 'merge.c', include_directories: daemon_in
   dependencies: [proto_dep])
 merge_dep = declare_dependency(link_with: merge_lib, include_directories: daemon_inc,
   dependencies: [proto_dep])
+
+# The coordinator's scheduler: jobs -> passes -> leased work units. Pure (no
+# I/O, no threads, no clock), so its tests drive it directly.
+scheduler_lib = static_library('cv_scheduler', 'scheduler.c', include_directories: daemon_inc,
+  dependencies: [proto_dep])
+scheduler_dep = declare_dependency(link_with: scheduler_lib, include_directories: daemon_inc,
+  dependencies: [proto_dep])
+
+# The coordinator: its jobs as workers see them (farm.c), the worker
+# connections (worker_server.c), and the daemon's command line.
+farm_lib = static_library('cv_farm', 'farm.c', 'worker_server.c', include_directories: daemon_inc,
+  dependencies: [scheduler_dep, merge_dep, auth_dep, sodium_dep])
+farm_dep = declare_dependency(link_with: farm_lib, include_directories: daemon_inc,
+  dependencies: [scheduler_dep, merge_dep, auth_dep, sodium_dep])
+converged_exe = executable('converged', 'converged.c', dependencies: [farm_dep, image_dep],
+  install: true)

@@ -7,6 +7,7 @@ test_env = environment()
 test_env.set('CV_SHARED_SCENES', scenes_dir)
 test_env.set('CV_TEST_DATA', meson.current_source_dir() / 'data')
 test_env.set('CV_CONVERGE', converge_exe.full_path())
+test_env.set('CV_BUILD_DIR', meson.project_build_root())
 test_env.set('UBSAN_OPTIONS', 'print_stacktrace=1:halt_on_error=1')
 test_env.set('ASAN_OPTIONS', 'detect_leaks=1:abort_on_error=0')
 
@@ -24,6 +25,8 @@ c_tests += [['test_moments', 'unit', [], 30]]
 c_tests += [['test_auth', 'unit', [auth_dep], 60]]
 c_tests += [['test_wire', 'unit', [], 60]]
 c_tests += [['test_merge', 'unit', [merge_dep], 120]]
+c_tests += [['test_farm_flow', 'unit', [farm_dep], 120]]
+c_tests += [['test_scheduler', 'unit', [scheduler_dep], 120]]
 
 # --- renderer core (worker/: integrator, BSDF, lights, environment) ---
 c_tests += [['test_bsdf', 'unit', [], 60]]

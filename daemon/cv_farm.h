@@ -1,0 +1,90 @@
+/* cv_farm.h: the coordinator's jobs as the worker connections see them:
+ * scenes by hash, jobs cut into passes and units (cv_scheduler.h), results
+ * checked against the unit they answer and merged in order (cv_merge.h).
+ * No sockets and no clock of its own (the caller passes now in ms), so the
+ * whole flow is testable without a network.
+ *
+ * This first version runs jobs to a fixed sample count in passes of
+ * pass_spp; the error goal plugs in through the pass loop
+ * (cv_pass_loop.h) once the daemon drives it. */
+#ifndef CV_FARM_H
+#define CV_FARM_H
+
+#include "cv_error.h"
+#include "cv_moments.h"
+#include "cv_wire.h"
+
+#include <stddef.h>
+#include <stdint.h>
+
+typedef struct cv_farm cv_farm;
+
+/* A new farm whose units are leased for lease_ms. *out is new
+ * (cv_farm_free). */
+int cv_farm_new(uint32_t lease_ms, cv_farm **out, cv_error *err);
+
+void cv_farm_free(cv_farm *f);
+
+/* Registers the scene file at path (borrowed; the farm keeps a copy of the
+ * string) under the name entry (its extension selects the worker's
+ * loader): hashes it (SHA-256) into hash. Returns 0, CV_EIO (with err),
+ * CV_EINVAL (a bad entry name: empty, '/', leading '.'). */
+int cv_farm_add_scene(cv_farm *f, const char *path, const char *entry,
+                      unsigned char hash[CV_WIRE_HASH_BYTES], cv_error *err);
+
+/* The registered scene of hash: its path (borrowed) and size, or NULL. */
+const char *cv_farm_scene_path(const cv_farm *f, const unsigned char hash[CV_WIRE_HASH_BYTES],
+                               uint64_t *size);
+
+typedef struct cv_farm_job_spec {
+  unsigned char scene_hash[CV_WIRE_HASH_BYTES]; /* a registered scene */
+  const char *scene_options;                    /* JSON text, borrowed (copied) */
+  uint32_t width, height;
+  uint64_t seed;
+  uint16_t max_depth, rr_start_depth;
+  uint8_t strategy;
+  uint32_t spp;      /* samples per pixel to render */
+  uint32_t pass_spp; /* samples per pass (the last may be shorter) */
+  uint32_t tile;     /* tile side, 8..256 */
+  uint32_t unit_spp; /* samples per unit, 1..4096 */
+  int priority;
+} cv_farm_job_spec;
+
+/* Adds a job and starts its first pass; *job_id is its id (from 1).
+ * Returns 0 or CV_EINVAL/CV_ENOTFOUND/CV_ENOMEM with err. */
+int cv_farm_add_job(cv_farm *f, const cv_farm_job_spec *spec, uint64_t *job_id, cv_error *err);
+
+/* Up to max units for the worker, as the UNIT_ASSIGN messages to send. */
+size_t cv_farm_next(cv_farm *f, uint64_t worker_id, uint64_t now_ms, cv_msg_unit_assign *out,
+                    size_t max);
+
+void cv_farm_heartbeat(cv_farm *f, uint64_t worker_id, const uint64_t *unit_ids, size_t count,
+                       uint64_t now_ms);
+
+/* Hands out again the units whose lease ran out; returns how many. */
+size_t cv_farm_expire(cv_farm *f, uint64_t now_ms);
+
+/* The worker's connection is gone: its units go back to pending. */
+void cv_farm_worker_lost(cv_farm *f, uint64_t worker_id);
+
+/* A UNIT_RESULT from the worker. A result that does not match its unit's
+ * tile and sample range, or whose pixels are bad, is a protocol error
+ * (CV_EPARSE/CV_EINVAL with err: close that connection); a duplicate or a
+ * result for a finished or unknown job is dropped (0, *merged = 0). */
+int cv_farm_result(cv_farm *f, uint64_t worker_id, const cv_msg_unit_result *r, int *merged,
+                   cv_error *err);
+
+typedef struct cv_farm_job_status {
+  int done;            /* every sample merged */
+  uint32_t spp_merged; /* every pixel has at least this many */
+  uint32_t pass;       /* 1-based */
+  uint64_t units_merged, duplicates, reassigned;
+} cv_farm_job_status;
+
+/* CV_ENOTFOUND for an unknown job. */
+int cv_farm_job_status_get(const cv_farm *f, uint64_t job_id, cv_farm_job_status *out);
+
+/* The job's merged frame (borrowed; changes as results merge). */
+const cv_moments *cv_farm_job_frame(const cv_farm *f, uint64_t job_id);
+
+#endif

@@ -1,0 +1,289 @@
+/* farm.c: jobs, scenes and results for the worker connections (cv_farm.h). */
+#include "cv_farm.h"
+
+#include "cv_merge.h"
+#include "cv_scheduler.h"
+
+#include <errno.h>
+#include <sodium.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef struct scene {
+  unsigned char hash[CV_WIRE_HASH_BYTES];
+  char entry[CV_WIRE_ENTRY_MAX + 1];
+  char *path;
+  uint64_t size;
+} scene;
+
+typedef struct job {
+  uint64_t id;
+  cv_farm_job_spec spec;
+  char options[CV_WIRE_OPTIONS_MAX + 1];
+  size_t scene; /* index into cv_farm.scenes (which may move as it grows) */
+  cv_merge *merge;
+  uint32_t pass, pass_end; /* current pass (1-based) ends at pass_end samples */
+  int done;
+  uint64_t units_merged;
+} job;
+
+struct cv_farm {
+  cv_scheduler *sched;
+  scene *scenes;
+  size_t num_scenes;
+  job *jobs;
+  size_t num_jobs;
+  uint64_t next_job_id;
+};
+
+int cv_farm_new(uint32_t lease_ms, cv_farm **out, cv_error *err) {
+  if (sodium_init() < 0)
+    return cv_error_set(err, CV_EINTERNAL, "farm", 0, "libsodium failed to initialize");
+  cv_farm *f = calloc(1, sizeof *f);
+  if (!f) return cv_error_set(err, CV_ENOMEM, "farm", 0, "out of memory");
+  int rc = cv_scheduler_new(lease_ms, &f->sched, err);
+  if (rc) {
+    free(f);
+    return rc;
+  }
+  f->next_job_id = 1;
+  *out = f;
+  return CV_OK;
+}
+
+void cv_farm_free(cv_farm *f) {
+  if (!f) return;
+  for (size_t i = 0; i < f->num_scenes; i++) free(f->scenes[i].path);
+  for (size_t i = 0; i < f->num_jobs; i++) cv_merge_free(f->jobs[i].merge);
+  free(f->scenes);
+  free(f->jobs);
+  cv_scheduler_free(f->sched);
+  free(f);
+}
+
+/* ---- scenes ---- */
+
+static int hash_file(const char *path, unsigned char hash[CV_WIRE_HASH_BYTES], uint64_t *size,
+                     cv_error *err) {
+  FILE *fp = fopen(path, "rb");
+  if (!fp) return cv_error_set(err, CV_EIO, path, 0, "cannot open the scene: %s", strerror(errno));
+  crypto_hash_sha256_state st;
+  crypto_hash_sha256_init(&st);
+  unsigned char buf[65536];
+  size_t n;
+  *size = 0;
+  while ((n = fread(buf, 1, sizeof buf, fp)) > 0) {
+    crypto_hash_sha256_update(&st, buf, n);
+    *size += n;
+  }
+  int bad = ferror(fp);
+  fclose(fp);
+  if (bad) return cv_error_set(err, CV_EIO, path, 0, "cannot read the scene");
+  crypto_hash_sha256_final(&st, hash);
+  return CV_OK;
+}
+
+int cv_farm_add_scene(cv_farm *f, const char *path, const char *entry,
+                      unsigned char hash[CV_WIRE_HASH_BYTES], cv_error *err) {
+  size_t len = strlen(entry);
+  if (!len || len > CV_WIRE_ENTRY_MAX || strchr(entry, '/') || entry[0] == '.')
+    return cv_error_set(err, CV_EINVAL, entry, 0,
+                        "scene entry name must be 1 to %d bytes, with no '/' and no leading '.'",
+                        CV_WIRE_ENTRY_MAX);
+  uint64_t size;
+  int rc = hash_file(path, hash, &size, err);
+  if (rc) return rc;
+  if (!size || size > CV_WIRE_MAX_SCENE)
+    return cv_error_set(err, CV_ELIMIT, path, 0, "scene of %llu bytes: must be 1 to %llu",
+                        (unsigned long long)size, (unsigned long long)CV_WIRE_MAX_SCENE);
+  for (size_t i = 0; i < f->num_scenes; i++)
+    if (memcmp(f->scenes[i].hash, hash, CV_WIRE_HASH_BYTES) == 0) return CV_OK;
+  scene *grown = realloc(f->scenes, (f->num_scenes + 1) * sizeof *grown);
+  if (!grown) return cv_error_set(err, CV_ENOMEM, "farm", 0, "out of memory");
+  f->scenes = grown;
+  scene *s = &f->scenes[f->num_scenes];
+  memcpy(s->hash, hash, CV_WIRE_HASH_BYTES);
+  snprintf(s->entry, sizeof s->entry, "%s", entry);
+  s->path = strdup(path);
+  s->size = size;
+  if (!s->path) return cv_error_set(err, CV_ENOMEM, "farm", 0, "out of memory");
+  f->num_scenes++;
+  return CV_OK;
+}
+
+static const scene *find_scene(const cv_farm *f, const unsigned char hash[CV_WIRE_HASH_BYTES]) {
+  for (size_t i = 0; i < f->num_scenes; i++)
+    if (memcmp(f->scenes[i].hash, hash, CV_WIRE_HASH_BYTES) == 0) return &f->scenes[i];
+  return NULL;
+}
+
+const char *cv_farm_scene_path(const cv_farm *f, const unsigned char hash[CV_WIRE_HASH_BYTES],
+                               uint64_t *size) {
+  const scene *s = find_scene(f, hash);
+  if (!s) return NULL;
+  *size = s->size;
+  return s->path;
+}
+
+/* ---- jobs ---- */
+
+static job *find_job(const cv_farm *f, uint64_t id) {
+  for (size_t i = 0; i < f->num_jobs; i++)
+    if (f->jobs[i].id == id) return &f->jobs[i];
+  return NULL;
+}
+
+static int start_pass(cv_farm *f, job *j, cv_error *err) {
+  uint32_t begin = j->pass_end;
+  uint32_t end = j->spec.spp - begin < j->spec.pass_spp ? j->spec.spp : begin + j->spec.pass_spp;
+  int rc = cv_scheduler_start_pass(f->sched, j->id, begin, end, err);
+  if (rc) return rc;
+  j->pass++;
+  j->pass_end = end;
+  return CV_OK;
+}
+
+int cv_farm_add_job(cv_farm *f, const cv_farm_job_spec *spec, uint64_t *job_id, cv_error *err) {
+  const scene *s = find_scene(f, spec->scene_hash);
+  if (!s) return cv_error_set(err, CV_ENOTFOUND, "job", 0, "no scene of that hash");
+  if (!spec->spp || spec->spp > CV_WIRE_MAX_SPP || !spec->pass_spp)
+    return cv_error_set(err, CV_EINVAL, "job", 0,
+                        "%u spp in passes of %u: must be 1 to %u, passes at least 1", spec->spp,
+                        spec->pass_spp, CV_WIRE_MAX_SPP);
+  const char *options = spec->scene_options ? spec->scene_options : "{}";
+  if (strlen(options) > CV_WIRE_OPTIONS_MAX)
+    return cv_error_set(err, CV_ELIMIT, "job", 0, "scene options over %d bytes",
+                        CV_WIRE_OPTIONS_MAX);
+  job *grown = realloc(f->jobs, (f->num_jobs + 1) * sizeof *grown);
+  if (!grown) return cv_error_set(err, CV_ENOMEM, "farm", 0, "out of memory");
+  f->jobs = grown;
+  job *j = &f->jobs[f->num_jobs];
+  memset(j, 0, sizeof *j);
+  j->id = f->next_job_id;
+  j->spec = *spec;
+  snprintf(j->options, sizeof j->options, "%s", options);
+  j->spec.scene_options = NULL;
+  j->scene = (size_t)(s - f->scenes);
+  int rc = cv_merge_new(spec->width, spec->height, spec->tile, &j->merge, err);
+  if (!rc)
+    rc = cv_scheduler_add_job(f->sched, j->id, spec->priority, spec->width, spec->height,
+                              spec->tile, spec->unit_spp, err);
+  if (!rc) rc = start_pass(f, j, err);
+  if (rc) {
+    cv_merge_free(j->merge);
+    return rc;
+  }
+  f->num_jobs++;
+  f->next_job_id++;
+  *job_id = j->id;
+  return CV_OK;
+}
+
+size_t cv_farm_next(cv_farm *f, uint64_t worker_id, uint64_t now_ms, cv_msg_unit_assign *out,
+                    size_t max) {
+  enum { BATCH = 64 };
+  cv_unit units[BATCH];
+  if (max > BATCH) max = BATCH;
+  size_t n = cv_scheduler_next(f->sched, worker_id, now_ms, units, max);
+  for (size_t i = 0; i < n; i++) {
+    const job *j = find_job(f, units[i].job_id);
+    const scene *sc = &f->scenes[j->scene];
+    cv_msg_unit_assign *a = &out[i];
+    memset(a, 0, sizeof *a);
+    a->unit_id = units[i].unit_id;
+    a->job_id = units[i].job_id;
+    memcpy(a->scene_hash, sc->hash, CV_WIRE_HASH_BYTES);
+    a->scene_bytes = sc->size;
+    snprintf(a->scene_entry, sizeof a->scene_entry, "%s", sc->entry);
+    snprintf(a->scene_options, sizeof a->scene_options, "%s", j->options);
+    a->width = j->spec.width;
+    a->height = j->spec.height;
+    a->x0 = units[i].x0;
+    a->y0 = units[i].y0;
+    a->tile_w = units[i].tile_w;
+    a->tile_h = units[i].tile_h;
+    a->spp_begin = units[i].spp_begin;
+    a->spp_end = units[i].spp_end;
+    a->seed = j->spec.seed;
+    a->max_depth = j->spec.max_depth;
+    a->rr_start_depth = j->spec.rr_start_depth;
+    a->strategy = j->spec.strategy;
+  }
+  return n;
+}
+
+void cv_farm_heartbeat(cv_farm *f, uint64_t worker_id, const uint64_t *unit_ids, size_t count,
+                       uint64_t now_ms) {
+  cv_scheduler_heartbeat(f->sched, worker_id, unit_ids, count, now_ms);
+}
+
+size_t cv_farm_expire(cv_farm *f, uint64_t now_ms) { return cv_scheduler_expire(f->sched, now_ms); }
+
+void cv_farm_worker_lost(cv_farm *f, uint64_t worker_id) {
+  (void)cv_scheduler_worker_lost(f->sched, worker_id);
+}
+
+int cv_farm_result(cv_farm *f, uint64_t worker_id, const cv_msg_unit_result *r, int *merged,
+                   cv_error *err) {
+  *merged = 0;
+  cv_unit u;
+  cv_unit_outcome o = cv_scheduler_complete(f->sched, r->unit_id, worker_id, &u);
+  job *j = NULL;
+  if (o == CV_UNIT_ACCEPTED) j = find_job(f, u.job_id);
+  if (o != CV_UNIT_ACCEPTED || !j) return CV_OK;
+  if (r->x0 != u.x0 || r->y0 != u.y0 || r->tile_w != u.tile_w || r->tile_h != u.tile_h ||
+      r->spp_begin != u.spp_begin || r->spp_end != u.spp_end)
+    return cv_error_set(err, CV_EINVAL, "UNIT_RESULT", 0,
+                        "unit %llu: result for tile (%u, %u) %ux%u samples [%u, %u), the unit is "
+                        "(%u, %u) %ux%u [%u, %u)",
+                        (unsigned long long)r->unit_id, r->x0, r->y0, r->tile_w, r->tile_h,
+                        r->spp_begin, r->spp_end, u.x0, u.y0, u.tile_w, u.tile_h, u.spp_begin,
+                        u.spp_end);
+  cv_moments tile;
+  if (cv_moments_init(&tile, (int)u.x0, (int)u.y0, (int)u.tile_w, (int)u.tile_h))
+    return cv_error_set(err, CV_ENOMEM, "farm", 0, "out of memory");
+  int rc = cv_wire_pixels_unpack(r->pixels, &tile, err);
+  /* Each sample of the range counts once per pixel, accepted or rejected. */
+  for (size_t i = 0; !rc && i < (size_t)u.tile_w * u.tile_h; i++)
+    if ((uint64_t)tile.pixels[i].n + tile.pixels[i].rejected != u.spp_end - u.spp_begin)
+      rc = cv_error_set(err, CV_EINVAL, "UNIT_RESULT", 0,
+                        "unit %llu pixel %zu: %u + %u rejected samples for a range of %u",
+                        (unsigned long long)r->unit_id, i, tile.pixels[i].n,
+                        tile.pixels[i].rejected, u.spp_end - u.spp_begin);
+  if (rc) {
+    cv_moments_free(&tile);
+    return rc;
+  }
+  cv_merge_outcome mo;
+  rc = cv_merge_offer(j->merge, u.spp_begin, u.spp_end, &tile, &mo, err);
+  if (rc) return rc;
+  j->units_merged++;
+  *merged = 1;
+  if (cv_scheduler_pass_done(f->sched, j->id)) {
+    if (j->pass_end >= j->spec.spp)
+      j->done = 1;
+    else if ((rc = start_pass(f, j, err)))
+      return rc;
+  }
+  return CV_OK;
+}
+
+int cv_farm_job_status_get(const cv_farm *f, uint64_t job_id, cv_farm_job_status *out) {
+  const job *j = find_job(f, job_id);
+  if (!j) return CV_ENOTFOUND;
+  cv_scheduler_job_stats st = {0};
+  (void)cv_scheduler_job_stats_get(f->sched, job_id, &st);
+  out->done = j->done;
+  out->spp_merged = cv_merge_frame_samples(j->merge);
+  out->pass = j->pass;
+  out->units_merged = j->units_merged;
+  out->duplicates = st.duplicates;
+  out->reassigned = st.reassigned;
+  return CV_OK;
+}
+
+const cv_moments *cv_farm_job_frame(const cv_farm *f, uint64_t job_id) {
+  const job *j = find_job(f, job_id);
+  return j ? cv_merge_frame(j->merge) : NULL;
+}

@@ -1,0 +1,180 @@
+/* test_farm_flow.c: the coordinator's job flow (daemon/cv_farm.h) without a
+ * network: simulated workers take units, render them with the real
+ * renderer, pack them as the wire does, and hand the results back; with 1
+ * or 3 workers, with results out of order, duplicated, and with a worker
+ * that vanishes (its units expire and go to others), the merged frame is
+ * bit-identical. Results that do not match their unit are refused. */
+#include "cv_farm.h"
+#include "cv_render.h"
+#include "cv_test.h"
+#include "test_util.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define W 80
+#define H 48
+
+static cv_scene *scene;
+static char scene_path[512];
+
+static void render(const cv_msg_unit_assign *a, unsigned char *pixels) {
+  cv_render_settings st;
+  cv_render_settings_default(&st);
+  st.width = (int)a->width;
+  st.height = (int)a->height;
+  st.seed = a->seed;
+  st.max_depth = a->max_depth;
+  st.rr_start_depth = a->rr_start_depth;
+  cv_moments m;
+  ASSERT_OK(cv_moments_init(&m, (int)a->x0, (int)a->y0, (int)a->tile_w, (int)a->tile_h));
+  ASSERT_OK(cv_render_tile(scene, &st, a->spp_begin, a->spp_end, &m));
+  cv_wire_pixels_pack(&m, pixels);
+  cv_moments_free(&m);
+}
+
+static cv_farm *new_job(uint64_t *job) {
+  cv_farm *f;
+  cv_error err = {0};
+  ASSERT_OK(cv_farm_new(1000, &f, &err));
+  cv_farm_job_spec spec = {0};
+  ASSERT_OK(cv_farm_add_scene(f, scene_path, "cornell-box.builtin", spec.scene_hash, &err));
+  spec.width = W;
+  spec.height = H;
+  spec.seed = 11;
+  spec.max_depth = 8;
+  spec.rr_start_depth = 3;
+  spec.spp = 20;
+  spec.pass_spp = 8; /* passes [0, 8), [8, 16), [16, 20) */
+  spec.tile = 16;
+  spec.unit_spp = 3;
+  if (cv_farm_add_job(f, &spec, job, &err)) CV_FAIL("add job: %s", err.message);
+  return f;
+}
+
+static uint64_t rng = 99;
+static size_t pick(size_t n) {
+  rng = rng * 6364136223846793005ull + 1442695040888963407ull;
+  return (size_t)((rng >> 33) % n);
+}
+
+/* Runs the job with `workers` simulated workers taking up to 4 units each
+ * round; with `chaos`, results go back in random order, some twice, and
+ * worker 1 drops its units silently once (they expire). Returns the farm. */
+static cv_farm *run(int workers, int chaos, uint64_t *job) {
+  cv_farm *f = new_job(job);
+  static cv_msg_unit_assign held[64];
+  static unsigned char pixels[64][16 * 16 * CV_WIRE_PIXEL_BYTES];
+  uint64_t now = 0;
+  int dropped = 0;
+  cv_farm_job_status st = {0};
+  for (int round = 0; round < 10000; round++) {
+    ASSERT_OK(cv_farm_job_status_get(f, *job, &st));
+    if (st.done) break;
+    size_t n = 0;
+    for (int w = 1; w <= workers; w++) {
+      size_t got = cv_farm_next(f, (uint64_t)w, now, held + n, 4);
+      for (size_t k = 0; k < got; k++) render(&held[n + k], pixels[n + k]);
+      if (chaos && w == 1 && !dropped && got) {
+        dropped = 1; /* the worker vanishes with these units */
+        continue;
+      }
+      n += got;
+    }
+    /* Hand back in order, or shuffled with some duplicates. */
+    size_t order[128], count = 0;
+    for (size_t k = 0; k < n; k++) {
+      order[count++] = k;
+      if (chaos && pick(4) == 0) order[count++] = k;
+    }
+    if (chaos)
+      for (size_t k = count; k > 1; k--) {
+        size_t j = pick(k), t = order[k - 1];
+        order[k - 1] = order[j];
+        order[j] = t;
+      }
+    for (size_t k = 0; k < count; k++) {
+      const cv_msg_unit_assign *a = &held[order[k]];
+      cv_msg_unit_result r = {a->unit_id,   a->x0,      a->y0, a->tile_w,       a->tile_h,
+                              a->spp_begin, a->spp_end, 0.01f, pixels[order[k]]};
+      int merged;
+      cv_error err = {0};
+      if (cv_farm_result(f, 1 + (uint64_t)(order[k] % (size_t)workers), &r, &merged, &err))
+        CV_FAIL("result: %s", err.message);
+    }
+    now += 400; /* leases of 1000 ms: the dropped units expire after a few rounds */
+    (void)cv_farm_expire(f, now);
+  }
+  ASSERT_TRUE(st.done);
+  ASSERT_EQ(st.spp_merged, 20u);
+  ASSERT_EQ(st.pass, 3u);
+  if (chaos) ASSERT_TRUE(st.reassigned > 0 && st.duplicates > 0);
+  return f;
+}
+
+static void test_bit_identical(void) {
+  uint64_t j1, j3, jc;
+  cv_farm *one = run(1, 0, &j1), *three = run(3, 0, &j3), *chaos = run(3, 1, &jc);
+  const cv_moments *a = cv_farm_job_frame(one, j1), *b = cv_farm_job_frame(three, j3),
+                   *c = cv_farm_job_frame(chaos, jc);
+  size_t bytes = (size_t)W * H * sizeof *a->pixels;
+  ASSERT_TRUE(memcmp(a->pixels, b->pixels, bytes) == 0);
+  ASSERT_TRUE(memcmp(a->pixels, c->pixels, bytes) == 0);
+  for (size_t i = 0; i < (size_t)W * H; i++) ASSERT_EQ(a->pixels[i].n, 20u);
+  cv_farm_free(one);
+  cv_farm_free(three);
+  cv_farm_free(chaos);
+}
+
+static void test_refusals(void) {
+  uint64_t job;
+  cv_farm *f = new_job(&job);
+  cv_msg_unit_assign a;
+  ASSERT_EQ(cv_farm_next(f, 1, 0, &a, 1), 1u);
+  static unsigned char px[16 * 16 * CV_WIRE_PIXEL_BYTES];
+  render(&a, px);
+  cv_error err = {0};
+  int merged;
+  /* The wrong sample range for the unit. */
+  cv_msg_unit_result r = {a.unit_id,   a.x0,          a.y0, a.tile_w, a.tile_h,
+                          a.spp_begin, a.spp_end + 1, 0.0f, px};
+  ASSERT_EQ(cv_farm_result(f, 1, &r, &merged, &err), CV_EINVAL);
+  ASSERT_TRUE(strstr(err.message, "the unit is") != NULL);
+  /* Pixels whose counts do not add up to the range (another unit's
+   * pixels): refused; the unit stays to be done. */
+  ASSERT_EQ(cv_farm_next(f, 2, 0, &a, 1), 1u);
+  r = (cv_msg_unit_result){a.unit_id,   a.x0,      a.y0, a.tile_w, a.tile_h,
+                           a.spp_begin, a.spp_end, 0.0f, px};
+  memset(px, 0, CV_WIRE_PIXEL_BYTES); /* first pixel: 0 samples */
+  cv_error_clear(&err);
+  ASSERT_EQ(cv_farm_result(f, 2, &r, &merged, &err), CV_EINVAL);
+  ASSERT_TRUE(strstr(err.message, "rejected samples for a range") != NULL);
+  /* An unknown unit is dropped, not merged. */
+  r.unit_id = 999999;
+  ASSERT_OK(cv_farm_result(f, 2, &r, &merged, NULL));
+  ASSERT_EQ(merged, 0);
+  /* Bad jobs and scenes. */
+  cv_farm_job_spec spec = {0};
+  cv_error_clear(&err);
+  ASSERT_EQ(cv_farm_add_job(f, &spec, &job, &err), CV_ENOTFOUND);
+  unsigned char hash[CV_WIRE_HASH_BYTES];
+  cv_error_clear(&err);
+  ASSERT_EQ(cv_farm_add_scene(f, scene_path, "../x.glb", hash, &err), CV_EINVAL);
+  ASSERT_EQ(cv_farm_add_scene(f, "/no/such/file.glb", "file.glb", hash, NULL), CV_EIO);
+  cv_farm_free(f);
+}
+
+int main(void) {
+  char dir[256];
+  cv_test_make_tmpdir(dir, sizeof dir, "cv-farm");
+  snprintf(scene_path, sizeof scene_path, "%s/cornell-box.builtin", dir);
+  cv_test_write_file(scene_path, "cornell-box", 11);
+  scene = cv_test_load_scene("cornell-box", NULL);
+  test_bit_identical();
+  test_refusals();
+  cv_scene_free(scene);
+  cv_test_remove_tree(dir);
+  printf("test_farm_flow: all passed\n");
+  return 0;
+}
