@@ -124,6 +124,11 @@ size_t cv_scheduler_cancel_job(cv_scheduler *s, uint64_t job_id, cv_unit *leased
 /* Fills *out (caller-owned) with the job's counts; CV_ENOTFOUND if unknown. */
 int cv_scheduler_job_stats_get(const cv_scheduler *s, uint64_t job_id, cv_scheduler_job_stats *out);
 
+/* The unit unit_id if it is still to be done (pending or leased) in a live
+ * job's current pass: fills out and returns 0; else CV_ENOTFOUND. Lets a
+ * caller check a result against its unit before cv_scheduler_complete. */
+int cv_scheduler_unit(const cv_scheduler *s, uint64_t unit_id, cv_unit *out);
+
 /* The worker id holding unit_id under lease, 0 if none. */
 uint64_t cv_scheduler_holder(const cv_scheduler *s, uint64_t unit_id);
 

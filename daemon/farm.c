@@ -228,10 +228,14 @@ int cv_farm_result(cv_farm *f, uint64_t worker_id, const cv_msg_unit_result *r, 
                    cv_error *err) {
   *merged = 0;
   cv_unit u;
-  cv_unit_outcome o = cv_scheduler_complete(f->sched, r->unit_id, worker_id, &u);
   job *j = NULL;
-  if (o == CV_UNIT_ACCEPTED) j = find_job(f, u.job_id);
-  if (o != CV_UNIT_ACCEPTED || !j) return CV_OK;
+  /* Check the result against its unit before completing it: a bad result
+   * must leave the unit to be done by someone else. A unit that is done
+   * already (or unknown) is counted as a duplicate and dropped. */
+  if (cv_scheduler_unit(f->sched, r->unit_id, &u) != CV_OK || !(j = find_job(f, u.job_id))) {
+    (void)cv_scheduler_complete(f->sched, r->unit_id, worker_id, NULL);
+    return CV_OK;
+  }
   if (r->x0 != u.x0 || r->y0 != u.y0 || r->tile_w != u.tile_w || r->tile_h != u.tile_h ||
       r->spp_begin != u.spp_begin || r->spp_end != u.spp_end)
     return cv_error_set(err, CV_EINVAL, "UNIT_RESULT", 0,
@@ -254,6 +258,10 @@ int cv_farm_result(cv_farm *f, uint64_t worker_id, const cv_msg_unit_result *r, 
   if (rc) {
     cv_moments_free(&tile);
     return rc;
+  }
+  if (cv_scheduler_complete(f->sched, r->unit_id, worker_id, NULL) != CV_UNIT_ACCEPTED) {
+    cv_moments_free(&tile); /* cannot happen: the unit was to be done a moment ago */
+    return CV_OK;
   }
   cv_merge_outcome mo;
   rc = cv_merge_offer(j->merge, u.spp_begin, u.spp_end, &tile, &mo, err);

@@ -573,6 +573,16 @@ cv_unit_outcome cv_scheduler_complete(cv_scheduler *s, uint64_t unit_id, uint64_
   return CV_UNIT_ACCEPTED;
 }
 
+int cv_scheduler_unit(const cv_scheduler *s, uint64_t unit_id, cv_unit *out) {
+  if (!s) return CV_ENOTFOUND;
+  uint32_t idx;
+  int old;
+  const job *j = find_unit(s, unit_id, &idx, &old);
+  if (!j || old || j->units[idx].state == UNIT_DONE) return CV_ENOTFOUND;
+  fill_unit(j, idx, out);
+  return CV_OK;
+}
+
 uint64_t cv_scheduler_holder(const cv_scheduler *s, uint64_t unit_id) {
   if (!s) return 0;
   uint32_t idx;

@@ -26,6 +26,7 @@ c_tests += [['test_auth', 'unit', [auth_dep], 60]]
 c_tests += [['test_wire', 'unit', [], 60]]
 c_tests += [['test_merge', 'unit', [merge_dep], 120]]
 c_tests += [['test_farm_flow', 'unit', [farm_dep], 120]]
+c_tests += [['test_worker_server', 'unit', [farm_dep], 120]]
 c_tests += [['test_scheduler', 'unit', [scheduler_dep], 120]]
 
 # --- renderer core (worker/: integrator, BSDF, lights, environment) ---

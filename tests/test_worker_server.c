@@ -1,0 +1,328 @@
+/* test_worker_server.c: the coordinator's worker port (daemon/
+ * cv_worker_server.h) over real loopback TCP, driven by hand-made clients:
+ * the handshake (both MACs), units on request, scene download by hash,
+ * and every kind of bad input -- garbage, a frame over its limit, a
+ * truncated frame, a frame out of turn, a wrong secret, a result that does
+ * not match its unit, a worker that goes silent -- each answered with a
+ * clear ERROR or REFUSED and a closed connection, while a good worker on
+ * the same server goes on being served (asserted after every case). */
+#include "cv_auth.h"
+#include "cv_farm.h"
+#include "cv_test.h"
+#include "cv_wire.h"
+#include "cv_worker_server.h"
+#include "test_util.h"
+
+#include <arpa/inet.h>
+#include <errno.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <sodium.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+static cv_worker_server *server;
+static cv_farm *farm;
+static cv_auth_key secret;
+static unsigned char scene_hash[CV_WIRE_HASH_BYTES];
+static char scene_path[512];
+
+static void pump(int rounds) {
+  for (int i = 0; i < rounds; i++) ASSERT_OK(cv_worker_server_poll(server, 5));
+}
+
+static int dial(void) {
+  int fd = socket(AF_INET, SOCK_STREAM, 0);
+  ASSERT_TRUE(fd >= 0);
+  struct sockaddr_in a = {0};
+  a.sin_family = AF_INET;
+  a.sin_port = htons(cv_worker_server_port(server));
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_TRUE(connect(fd, (struct sockaddr *)&a, sizeof a) == 0);
+  pump(3); /* accept */
+  return fd;
+}
+
+static void send_raw(int fd, const void *p, size_t n) {
+  ASSERT_EQ((size_t)send(fd, p, n, MSG_NOSIGNAL), n);
+  pump(3);
+}
+
+static void send_msg(int fd, const cv_wire_msg *m) {
+  cv_wire_buf b = {0};
+  cv_error err = {0};
+  if (cv_wire_encode(m, &b, &err))
+    CV_FAIL("encode %s: %s", cv_wire_type_name(m->type), err.message);
+  send_raw(fd, b.data, b.len);
+  cv_wire_buf_free(&b);
+}
+
+/* Reads the next frame from fd (pumping the server meanwhile) into m and
+ * reader r; returns its type, or 0 if the server closed the connection. */
+static uint32_t recv_msg(int fd, cv_wire_reader *r, cv_wire_msg *m) {
+  cv_wire_reader_next(r);
+  for (int spins = 0; spins < 2000; spins++) {
+    unsigned char buf[65536];
+    pump(1);
+    struct pollfd p = {fd, POLLIN, 0};
+    if (poll(&p, 1, 1) <= 0) continue;
+    ssize_t got = recv(fd, buf, sizeof buf, 0);
+    if (got <= 0) return 0;
+    size_t at = 0;
+    while (at < (size_t)got) {
+      size_t used;
+      cv_error err = {0};
+      int rc = cv_wire_reader_push(r, buf + at, (size_t)got - at, &used, &err);
+      at += used;
+      if (rc < 0) CV_FAIL("client: bad frame from the server: %s", err.message);
+      if (rc == 1) {
+        /* A frame may share a read with the next: keep what is left. */
+        ASSERT_EQ(at, (size_t)got); /* the tests read one frame per request */
+        ASSERT_OK(cv_wire_decode(r->header.type, r->payload, r->payload_len, m, NULL));
+        return m->type;
+      }
+    }
+  }
+  CV_FAIL("client: no frame from the server");
+  return 0;
+}
+
+/* True once the server has closed fd (after any frames it sent). */
+static int closed_by_server(int fd) {
+  for (int spins = 0; spins < 500; spins++) {
+    pump(1);
+    unsigned char b[4096];
+    struct pollfd p = {fd, POLLIN, 0};
+    if (poll(&p, 1, 1) <= 0) continue;
+    ssize_t got = recv(fd, b, sizeof b, 0);
+    if (got == 0 || (got < 0 && errno == ECONNRESET)) return 1;
+  }
+  return 0;
+}
+
+/* Runs the handshake with key k; returns the reply type (WELCOME, REFUSED). */
+static uint32_t handshake(int fd, const cv_auth_key *k, cv_wire_reader *r, cv_wire_msg *m) {
+  static cv_wire_msg out;
+  memset(&out, 0, sizeof out);
+  out.type = CV_MSG_HELLO;
+  out.u.hello.cores = 4;
+  cv_auth_nonce(out.u.hello.client_nonce);
+  snprintf(out.u.hello.name, sizeof out.u.hello.name, "test-worker");
+  unsigned char client_nonce[CV_WIRE_NONCE_BYTES];
+  memcpy(client_nonce, out.u.hello.client_nonce, sizeof client_nonce);
+  send_msg(fd, &out);
+  ASSERT_EQ(recv_msg(fd, r, m), (uint32_t)CV_MSG_CHALLENGE);
+  unsigned char server_nonce[CV_WIRE_NONCE_BYTES];
+  memcpy(server_nonce, m->u.challenge_nonce, sizeof server_nonce);
+  memset(&out, 0, sizeof out);
+  out.type = CV_MSG_AUTH;
+  cv_auth_worker_mac(k, server_nonce, client_nonce, out.u.auth_mac);
+  send_msg(fd, &out);
+  uint32_t t = recv_msg(fd, r, m);
+  if (t == CV_MSG_WELCOME) {
+    unsigned char expect[CV_AUTH_MAC_BYTES];
+    cv_auth_coordinator_mac(&secret, server_nonce, client_nonce, expect);
+    ASSERT_TRUE(cv_auth_mac_equal(expect, m->u.welcome.mac));
+    ASSERT_TRUE(m->u.welcome.lease_ms > m->u.welcome.heartbeat_ms);
+  }
+  return t;
+}
+
+/* A good worker, kept across the bad cases: it must still get units. */
+static int good_fd;
+static cv_wire_reader good_reader;
+
+static void good_worker_still_served(void) {
+  static cv_wire_msg m;
+  memset(&m, 0, sizeof m);
+  m.type = CV_MSG_UNIT_REQUEST;
+  m.u.request_slots = 1;
+  send_msg(good_fd, &m);
+  ASSERT_EQ(recv_msg(good_fd, &good_reader, &m), (uint32_t)CV_MSG_UNIT_ASSIGN);
+  /* Heartbeat it so it is not dropped as silent. */
+  static cv_wire_msg hb;
+  memset(&hb, 0, sizeof hb);
+  hb.type = CV_MSG_HEARTBEAT;
+  hb.u.heartbeat.count = 1;
+  hb.u.heartbeat.unit_ids[0] = m.u.assign.unit_id;
+  send_msg(good_fd, &hb);
+}
+
+/* Expects an ERROR (or REFUSED) whose text holds words, then a close. */
+static void expect_error(int fd, cv_wire_reader *r, uint32_t type, const char *words) {
+  static cv_wire_msg m;
+  uint32_t t = recv_msg(fd, r, &m);
+  if (t != type) CV_FAIL("expected %s, got %s", cv_wire_type_name(type), cv_wire_type_name(t));
+  const char *text = t == CV_MSG_REFUSED ? m.u.refused_reason : m.u.error.message;
+  if (!strstr(text, words)) CV_FAIL("'%s' lacks '%s'", text, words);
+  ASSERT_TRUE(closed_by_server(fd));
+  close(fd);
+  good_worker_still_served();
+}
+
+static void test_session(void) {
+  static cv_wire_msg m;
+  good_fd = dial();
+  ASSERT_EQ(handshake(good_fd, &secret, &good_reader, &m), (uint32_t)CV_MSG_WELCOME);
+  ASSERT_EQ(cv_worker_server_workers(server), 1u);
+  good_worker_still_served();
+
+  /* The scene by hash: chunks that reassemble to the file. */
+  memset(&m, 0, sizeof m);
+  m.type = CV_MSG_SCENE_REQUEST;
+  memcpy(m.u.scene_request_hash, scene_hash, CV_WIRE_HASH_BYTES);
+  send_msg(good_fd, &m);
+  ASSERT_EQ(recv_msg(good_fd, &good_reader, &m), (uint32_t)CV_MSG_SCENE_CHUNK);
+  size_t size;
+  unsigned char *bytes = cv_test_read_file(scene_path, &size);
+  ASSERT_EQ(m.u.chunk.total, (uint64_t)size);
+  ASSERT_EQ(m.u.chunk.offset, 0u);
+  ASSERT_EQ(m.u.chunk.length, (uint32_t)size);
+  ASSERT_TRUE(memcmp(m.u.chunk.data, bytes, size) == 0);
+  free(bytes);
+}
+
+static void test_bad_inputs(void) {
+  cv_wire_reader r = {0};
+  static cv_wire_msg m;
+  int fd;
+
+  /* Garbage instead of a frame. */
+  fd = dial();
+  send_raw(fd, "GET / HTTP/1.0\r\n\r\n", 18);
+  expect_error(fd, &r, CV_MSG_ERROR, "not a converge frame");
+
+  /* A header announcing a payload over its type's limit. */
+  fd = dial();
+  unsigned char huge[16] = {'C', 'V', 'R', 'G', 1, 0, CV_MSG_HELLO, 0, 0xFF, 0xFF, 0, 0};
+  send_raw(fd, huge, sizeof huge);
+  expect_error(fd, &r, CV_MSG_ERROR, "over its limit");
+
+  /* A truncated frame, then the client goes away: nothing to answer. */
+  fd = dial();
+  send_raw(fd, huge, 10);
+  close(fd);
+  pump(5);
+  good_worker_still_served();
+
+  /* A frame out of turn: work before the handshake. */
+  fd = dial();
+  memset(&m, 0, sizeof m);
+  m.type = CV_MSG_UNIT_REQUEST;
+  m.u.request_slots = 3;
+  send_msg(fd, &m);
+  expect_error(fd, &r, CV_MSG_ERROR, "unexpected UNIT_REQUEST frame during the handshake");
+
+  /* A wrong secret: refused, and the secret is not its own to prove. */
+  fd = dial();
+  cv_auth_key wrong = secret;
+  wrong.bytes[0] ^= 1;
+  ASSERT_EQ(handshake(fd, &wrong, &r, &m), (uint32_t)CV_MSG_REFUSED);
+  ASSERT_TRUE(strstr(m.u.refused_reason, "wrong secret") != NULL);
+  ASSERT_TRUE(closed_by_server(fd));
+  close(fd);
+  good_worker_still_served();
+
+  /* A checksum that does not match. */
+  fd = dial();
+  memset(&m, 0, sizeof m);
+  m.type = CV_MSG_HELLO;
+  m.u.hello.cores = 1;
+  cv_wire_buf b = {0};
+  ASSERT_OK(cv_wire_encode(&m, &b, NULL));
+  b.data[b.len - 1] ^= 0x40;
+  send_raw(fd, b.data, b.len);
+  cv_wire_buf_free(&b);
+  expect_error(fd, &r, CV_MSG_ERROR, "checksum");
+
+  /* An unknown scene. */
+  fd = dial();
+  ASSERT_EQ(handshake(fd, &secret, &r, &m), (uint32_t)CV_MSG_WELCOME);
+  memset(&m, 0, sizeof m);
+  m.type = CV_MSG_SCENE_REQUEST;
+  send_msg(fd, &m);
+  expect_error(fd, &r, CV_MSG_ERROR, "no scene of that hash");
+
+  /* A result that does not match its unit: refused, the unit handed out
+   * again (the good worker then gets it or later ones). */
+  fd = dial();
+  ASSERT_EQ(handshake(fd, &secret, &r, &m), (uint32_t)CV_MSG_WELCOME);
+  memset(&m, 0, sizeof m);
+  m.type = CV_MSG_UNIT_REQUEST;
+  m.u.request_slots = 1;
+  send_msg(fd, &m);
+  ASSERT_EQ(recv_msg(fd, &r, &m), (uint32_t)CV_MSG_UNIT_ASSIGN);
+  cv_msg_unit_assign a = m.u.assign;
+  static unsigned char px[256 * CV_WIRE_PIXEL_BYTES];
+  memset(&m, 0, sizeof m);
+  m.type = CV_MSG_UNIT_RESULT;
+  /* The next tile's rectangle for this unit. */
+  m.u.result = (cv_msg_unit_result){a.unit_id,   a.x0 + 16, a.y0, a.tile_w, a.tile_h,
+                                    a.spp_begin, a.spp_end, 0.5f, px};
+  send_msg(fd, &m);
+  expect_error(fd, &r, CV_MSG_ERROR, "the unit is");
+
+  /* A worker that authenticates and then says nothing: dropped after its
+   * lease (300 ms here). The good worker heartbeats meanwhile. */
+  fd = dial();
+  ASSERT_EQ(handshake(fd, &secret, &r, &m), (uint32_t)CV_MSG_WELCOME);
+  size_t before = cv_worker_server_workers(server);
+  for (int i = 0; i < 8; i++) {
+    usleep(60 * 1000);
+    good_worker_still_served();
+  }
+  ASSERT_EQ(recv_msg(fd, &r, &m), (uint32_t)CV_MSG_ERROR);
+  ASSERT_TRUE(strstr(m.u.error.message, "no heartbeat") != NULL);
+  ASSERT_TRUE(closed_by_server(fd));
+  close(fd);
+  ASSERT_EQ(cv_worker_server_workers(server), before - 1);
+  cv_wire_reader_free(&r);
+}
+
+int main(void) {
+  ASSERT_OK(cv_auth_init(NULL));
+  char dir[256];
+  cv_test_make_tmpdir(dir, sizeof dir, "cv-wserver");
+  char key_path[512];
+  snprintf(key_path, sizeof key_path, "%s/secret", dir);
+  ASSERT_OK(cv_auth_key_create(key_path, NULL));
+  ASSERT_OK(cv_auth_key_load(key_path, &secret, NULL));
+  snprintf(scene_path, sizeof scene_path, "%s/cornell-box.builtin", dir);
+  cv_test_write_file(scene_path, "cornell-box", 11);
+
+  ASSERT_OK(cv_farm_new(300, &farm, NULL));
+  cv_farm_job_spec spec = {0};
+  ASSERT_OK(cv_farm_add_scene(farm, scene_path, "cornell-box.builtin", spec.scene_hash, NULL));
+  memcpy(scene_hash, spec.scene_hash, sizeof scene_hash);
+  spec.width = 256;
+  spec.height = 256;
+  spec.max_depth = 8;
+  spec.rr_start_depth = 3;
+  spec.spp = 64;
+  spec.pass_spp = 64;
+  spec.tile = 16;
+  spec.unit_spp = 1; /* plenty of units for every request */
+  uint64_t job;
+  ASSERT_OK(cv_farm_add_job(farm, &spec, &job, NULL));
+  cv_worker_server_config cfg = {"127.0.0.1:0", &secret, 50, 300, 64};
+  cv_error err = {0};
+  if (cv_worker_server_new(&cfg, farm, &server, &err)) CV_FAIL("server: %s", err.message);
+  ASSERT_TRUE(cv_worker_server_port(server) != 0);
+
+  test_session();
+  test_bad_inputs();
+
+  cv_worker_server_say_bye(server);
+  static cv_wire_msg m;
+  ASSERT_EQ(recv_msg(good_fd, &good_reader, &m), (uint32_t)CV_MSG_BYE);
+  close(good_fd);
+  cv_wire_reader_free(&good_reader);
+  cv_worker_server_free(server);
+  cv_farm_free(farm);
+  cv_test_remove_tree(dir);
+  printf("test_worker_server: all passed\n");
+  return 0;
+}
