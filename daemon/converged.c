@@ -74,10 +74,12 @@ static int register_scene(cv_farm *farm, const char *state, const char *scene,
   }
   if (strchr(scene, '/') || strchr(scene, '.'))
     return cv_error_set(err, CV_ENOTFOUND, scene, 0, "no such scene file");
-  char dir[4096], path[4200], entry[300];
-  snprintf(dir, sizeof dir, "%s/scenes", state);
+  char dir[4096], path[4096 + 300], entry[300];
+  if (snprintf(dir, sizeof dir, "%s/scenes", state) >= (int)sizeof dir)
+    return cv_error_set(err, CV_EINVAL, state, 0, "state folder path too long");
   if (make_dir(dir)) return cv_error_set(err, CV_EIO, dir, 0, "cannot create: %s", strerror(errno));
-  snprintf(entry, sizeof entry, "%s.builtin", scene);
+  if (snprintf(entry, sizeof entry, "%s.builtin", scene) >= (int)sizeof entry)
+    return cv_error_set(err, CV_EINVAL, scene, 0, "scene name too long");
   snprintf(path, sizeof path, "%s/%s", dir, entry);
   FILE *f = fopen(path, "wb");
   if (!f || fputs(scene, f) < 0 || fclose(f) != 0)
@@ -239,6 +241,7 @@ int main(int argc, char **argv) {
   if (make_dir(state)) return die("cannot create the state folder %s", state);
   cv_error err = {0};
   char buf[CV_ERROR_MESSAGE_MAX + 300], secret_path[4200], token_path[4200];
+  if (strlen(state) > 4000) return die("%s", "--state: path too long");
   if (cv_auth_init(&err)) return die("%s", cv_error_format(&err, buf, sizeof buf));
   snprintf(secret_path, sizeof secret_path, "%s", secret_file ? secret_file : "");
   if (!secret_file) snprintf(secret_path, sizeof secret_path, "%s/worker-secret", state);
