@@ -22,3 +22,9 @@ run_target('bench-denoise', command: [bench_denoise_exe])
 bench_estimate_exe = executable('bench_estimate', 'bench_estimate.c',
   dependencies: [render_dep, denoise_dep, estimate_dep])
 run_target('bench-estimate', command: [bench_estimate_exe])
+
+# `ninja -C build bench-ingest`: unit results per second the coordinator's
+# worker server takes from 1, 10 and 100 simulated workers on loopback.
+bench_ingest_exe = executable('bench_ingest', 'bench_ingest.c',
+  dependencies: [farm_dep, threads_dep])
+run_target('bench-ingest', command: [bench_ingest_exe])

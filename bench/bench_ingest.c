@@ -1,0 +1,245 @@
+/* bench_ingest.c: how many unit results the coordinator takes in per second.
+ * The real worker server (daemon/cv_worker_server.h) and farm run on the
+ * main thread, exactly as in converged; N simulated workers (threads with
+ * their own TCP connections on loopback) authenticate with the real
+ * handshake, ask for units, and answer each at once with a valid result of
+ * the unit's size (moments of the right counts: the merge does all its
+ * work). Prints units/s, MB/s of result frames merged, and the time per
+ * unit on the coordinator's thread, for each N.
+ *
+ *   build/bench/bench_ingest [N ...]       (default: 1 10 100)
+ *
+ * What 100 real workers need: a unit is sized to about a second of work,
+ * so 100 workers send ~100 units/s -- with 64x64 tiles, 36 MB/s of frames. */
+#include "cv_auth.h"
+#include "cv_farm.h"
+#include "cv_wire.h"
+#include "cv_worker_server.h"
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <netinet/tcp.h>
+#include <pthread.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/socket.h>
+#include <time.h>
+#include <unistd.h>
+
+#define TILE 64
+#define UNIT_SPP 4
+
+static cv_auth_key secret;
+static uint16_t port;
+static volatile int stop;
+
+static double now(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+typedef struct client {
+  int fd;
+  cv_wire_reader reader;
+  cv_wire_msg msg;
+  cv_wire_buf out;
+  unsigned char *pixels[UNIT_SPP + 1];
+} client;
+
+static int send_all(int fd, const unsigned char *p, size_t n) {
+  while (n) {
+    ssize_t k = send(fd, p, n, MSG_NOSIGNAL);
+    if (k <= 0) return -1;
+    p += k;
+    n -= (size_t)k;
+  }
+  return 0;
+}
+
+static int send_msg(client *c, const cv_wire_msg *m) {
+  c->out.len = 0;
+  if (cv_wire_encode(m, &c->out, NULL)) return -1;
+  return send_all(c->fd, c->out.data, c->out.len);
+}
+
+/* The next frame, decoded into c->msg; its type, or 0 on close/error. */
+static uint32_t recv_msg(client *c) {
+  static __thread unsigned char buf[65536];
+  static __thread size_t have, at;
+  cv_wire_reader_next(&c->reader);
+  for (;;) {
+    if (at == have) {
+      ssize_t got = recv(c->fd, buf, sizeof buf, 0);
+      if (got <= 0) return 0;
+      have = (size_t)got;
+      at = 0;
+    }
+    size_t used;
+    int rc = cv_wire_reader_push(&c->reader, buf + at, have - at, &used, NULL);
+    at += used;
+    if (rc < 0) return 0;
+    if (rc == 1) {
+      if (cv_wire_decode(c->reader.header.type, c->reader.payload, c->reader.payload_len, &c->msg,
+                         NULL))
+        return 0;
+      return c->msg.type;
+    }
+  }
+}
+
+/* Valid pixels for a range of k samples: every pixel n = k. */
+static unsigned char *make_pixels(uint32_t k) {
+  cv_moments m;
+  if (cv_moments_init(&m, 0, 0, TILE, TILE)) return NULL;
+  for (size_t i = 0; i < (size_t)TILE * TILE; i++) {
+    m.pixels[i].n = k;
+    for (int ch = 0; ch < 3; ch++) {
+      m.pixels[i].mean[ch] = 0.25 + 0.01 * ch;
+      m.pixels[i].m2[ch] = 0.01 * k;
+    }
+  }
+  unsigned char *p = malloc((size_t)TILE * TILE * CV_WIRE_PIXEL_BYTES);
+  if (p) cv_wire_pixels_pack(&m, p);
+  cv_moments_free(&m);
+  return p;
+}
+
+static void *worker_thread(void *arg) {
+  (void)arg;
+  client *c = calloc(1, sizeof *c);
+  if (!c) return NULL;
+  for (uint32_t k = 1; k <= UNIT_SPP; k++) c->pixels[k] = make_pixels(k);
+  c->fd = socket(AF_INET, SOCK_STREAM, 0);
+  struct sockaddr_in a = {0};
+  a.sin_family = AF_INET;
+  a.sin_port = htons(port);
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  int one = 1;
+  setsockopt(c->fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
+  if (connect(c->fd, (struct sockaddr *)&a, sizeof a)) goto done;
+  static __thread cv_wire_msg m;
+  memset(&m, 0, sizeof m);
+  m.type = CV_MSG_HELLO;
+  m.u.hello.cores = 8;
+  cv_auth_nonce(m.u.hello.client_nonce);
+  unsigned char cn[CV_WIRE_NONCE_BYTES];
+  memcpy(cn, m.u.hello.client_nonce, sizeof cn);
+  snprintf(m.u.hello.name, sizeof m.u.hello.name, "sim");
+  if (send_msg(c, &m) || recv_msg(c) != CV_MSG_CHALLENGE) goto done;
+  memset(&m, 0, sizeof m);
+  m.type = CV_MSG_AUTH;
+  cv_auth_worker_mac(&secret, c->msg.u.challenge_nonce, cn, m.u.auth_mac);
+  if (send_msg(c, &m) || recv_msg(c) != CV_MSG_WELCOME) goto done;
+  /* A few units in flight, like a worker with free slots. */
+  memset(&m, 0, sizeof m);
+  m.type = CV_MSG_UNIT_REQUEST;
+  m.u.request_slots = 4;
+  if (send_msg(c, &m)) goto done;
+  while (!stop) {
+    uint32_t t = recv_msg(c);
+    if (t != CV_MSG_UNIT_ASSIGN) break;
+    const cv_msg_unit_assign *u = &c->msg.u.assign;
+    uint32_t k = u->spp_end - u->spp_begin;
+    /* Edge tiles are smaller: their pixels are the first w*h of the tile's. */
+    memset(&m, 0, sizeof m);
+    m.type = CV_MSG_UNIT_RESULT;
+    m.u.result = (cv_msg_unit_result){u->unit_id,   u->x0,      u->y0, u->tile_w,   u->tile_h,
+                                      u->spp_begin, u->spp_end, 0.0f,  c->pixels[k]};
+    if (send_msg(c, &m)) break;
+    memset(&m, 0, sizeof m);
+    m.type = CV_MSG_UNIT_REQUEST;
+    m.u.request_slots = 1;
+    if (send_msg(c, &m)) break;
+  }
+done:
+  close(c->fd);
+  cv_wire_reader_free(&c->reader);
+  cv_wire_buf_free(&c->out);
+  for (uint32_t k = 1; k <= UNIT_SPP; k++) free(c->pixels[k]);
+  free(c);
+  return NULL;
+}
+
+static int run(int workers) {
+  cv_farm *farm;
+  cv_error err = {0};
+  if (cv_farm_new(60000, &farm, &err)) return 1;
+  char path[] = "/tmp/bench-ingest-XXXXXX";
+  int fd = mkstemp(path);
+  if (fd < 0 || write(fd, "cornell-box", 11) != 11) return 1;
+  close(fd);
+  cv_farm_job_spec spec = {0};
+  if (cv_farm_add_scene(farm, path, "cornell-box.builtin", spec.scene_hash, &err)) return 1;
+  spec.width = 1920;
+  spec.height = 1088; /* whole 64-pixel tiles: every result uses the full buffer */
+  spec.max_depth = 8;
+  spec.rr_start_depth = 3;
+  spec.spp = 64;
+  spec.pass_spp = 64;
+  spec.tile = TILE;
+  spec.unit_spp = UNIT_SPP;
+  uint64_t job;
+  if (cv_farm_add_job(farm, &spec, &job, &err)) {
+    fprintf(stderr, "%s\n", err.message);
+    return 1;
+  }
+  cv_worker_server *server;
+  cv_worker_server_config cfg = {"127.0.0.1:0", &secret, 1000, 60000, 1024};
+  if (cv_worker_server_new(&cfg, farm, &server, &err)) {
+    fprintf(stderr, "%s\n", err.message);
+    return 1;
+  }
+  port = cv_worker_server_port(server);
+  stop = 0;
+  pthread_t *threads = calloc((size_t)workers, sizeof *threads);
+  for (int i = 0; i < workers; i++) pthread_create(&threads[i], NULL, worker_thread, NULL);
+  double t0 = now(), busy = 0.0;
+  cv_farm_job_status st = {0};
+  while (now() - t0 < 120.0) {
+    double a = now();
+    cv_worker_server_poll(server, 10);
+    busy += now() - a;
+    cv_farm_job_status_get(farm, job, &st);
+    if (st.done) break;
+  }
+  double seconds = now() - t0;
+  stop = 1;
+  cv_worker_server_say_bye(server);
+  for (int i = 0; i < 50 && cv_worker_server_connections(server); i++)
+    cv_worker_server_poll(server, 10);
+  cv_worker_server_free(server);
+  for (int i = 0; i < workers; i++) pthread_join(threads[i], NULL);
+  free(threads);
+  double bytes =
+      (double)st.units_merged * (16.0 + 36.0 + (double)TILE * TILE * CV_WIRE_PIXEL_BYTES);
+  printf(
+      "%4d simulated workers: %6llu units merged in %6.2f s: %7.0f units/s, %7.1f MB/s of "
+      "result frames; coordinator thread %.0f us/unit (its poll time, incl. waiting)%s\n",
+      workers, (unsigned long long)st.units_merged, seconds, (double)st.units_merged / seconds,
+      bytes / seconds / 1e6, 1e6 * busy / (double)st.units_merged,
+      st.done ? "" : " -- did NOT finish");
+  cv_farm_free(farm);
+  unlink(path);
+  return st.done ? 0 : 1;
+}
+
+int main(int argc, char **argv) {
+  if (cv_auth_init(NULL)) return 1;
+  secret.len = 32;
+  memset(secret.bytes, 'k', secret.len);
+  int counts[16] = {1, 10, 100}, n = 3;
+  if (argc > 1) {
+    n = 0;
+    for (int i = 1; i < argc && n < 16; i++) counts[n++] = atoi(argv[i]);
+  }
+  printf(
+      "coordinator ingest: 1920x1088 frame, %dx%d tiles, %d spp per unit (%d bytes of pixels "
+      "a result), 64 spp: %d units a job\n",
+      TILE, TILE, UNIT_SPP, TILE * TILE * CV_WIRE_PIXEL_BYTES,
+      (1920 / TILE) * (1088 / TILE) * (64 / UNIT_SPP));
+  int bad = 0;
+  for (int i = 0; i < n; i++) bad |= run(counts[i]);
+  return bad;
+}
