@@ -11,3 +11,7 @@ render_lib = static_library('cv_render',
                  threads_dep, m_dep])
 render_dep = declare_dependency(link_with: render_lib, include_directories: worker_inc,
   dependencies: [proto_dep, image_dep, embree_dep, threads_dep, m_dep])
+# The converge-worker program: connects to the coordinator, renders units.
+worker_exe = executable('converge-worker',
+  'worker_main.c', 'worker_link.c', 'scene_cache.c',
+  dependencies: [render_dep, auth_dep, jansson_dep, threads_dep], install: true)

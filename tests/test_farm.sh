@@ -1,0 +1,105 @@
+#!/usr/bin/env bash
+# test_farm.sh: a real coordinator (converged --run-job) and real worker
+# processes (converge-worker) on loopback. The same job rendered by 1 worker
+# and by 3 gives byte-identical EXR files; a worker killed with SIGKILL in
+# the middle of a job changes nothing either (its units are handed out
+# again); a worker with the wrong secret is refused (and logged) while the
+# coordinator goes on serving the others; garbage bytes and a truncated frame
+# on the worker port close only that connection.
+set -euo pipefail
+build=${CV_BUILD_DIR:-$(cd "$(dirname "$0")/../build" && pwd)}
+converged=$build/daemon/converged
+worker=$build/worker/converge-worker
+[ -x "$converged" ] && [ -x "$worker" ] || { echo "missing $converged or $worker"; exit 1; }
+work=$(mktemp -d)
+pids=()
+cleanup() {
+  for p in "${pids[@]}"; do kill -9 "$p" 2>/dev/null || true; done
+  rm -rf "$work"
+}
+trap cleanup EXIT
+fail() { echo "FAIL: $*"; for f in "$work"/*.log; do echo "--- $f"; tail -n 20 "$f"; done; exit 1; }
+
+job_args=(--run-job cornell-box --spp 128 --width 128 --height 96 --tile 16 --unit-spp 8
+          --pass-spp 32 --seed 3 --heartbeat-ms 200 --lease-ms 1500)
+
+# Starts converged for one job; sets port and cpid. $1: name, then extra args.
+start_coordinator() {
+  local name=$1; shift
+  "$converged" --state "$work/state-$name" --workers-listen 127.0.0.1:0 "${job_args[@]}" \
+    -o "$work/$name.exr" "$@" 2>"$work/coord-$name.log" &
+  cpid=$!
+  pids+=("$cpid")
+  port=""
+  for _ in $(seq 100); do
+    port=$(sed -n 's/.*(port \([0-9]*\)).*/\1/p' "$work/coord-$name.log" | head -1)
+    [ -n "$port" ] && break
+    sleep 0.05
+  done
+  [ -n "$port" ] || fail "$name: the coordinator did not start"
+}
+
+start_worker() { # name, index, [secret file]
+  local secret=${3:-$work/state-$1/worker-secret}
+  "$worker" --coordinator "127.0.0.1:$port" --secret-file "$secret" --threads 1 \
+    --cache "$work/cache-$1-$2" --name "w$2" --once 2>"$work/worker-$1-$2.log" &
+  pids+=("$!")
+  last_worker=$!
+}
+
+wait_coordinator() { # name
+  local deadline=$((SECONDS + 120))
+  while kill -0 "$cpid" 2>/dev/null; do
+    [ $SECONDS -lt $deadline ] || fail "$1: the job did not finish in 120 s"
+    sleep 0.1
+  done
+  wait "$cpid" || fail "$1: the coordinator exited with an error"
+  [ -s "$work/$1.exr" ] || fail "$1: no output"
+}
+
+# --- one worker ---
+start_coordinator one
+start_worker one 1
+wait_coordinator one
+echo "one worker: $(grep 'done' "$work/coord-one.log" | tail -1)"
+
+# --- three workers, plus a wrong secret and garbage on the port ---
+start_coordinator three
+printf 'wrong-secret-wrong-secret\n' >"$work/bad-secret"
+chmod 600 "$work/bad-secret"
+start_worker three 9 "$work/bad-secret"
+bad=$last_worker
+# Garbage, then a valid header announcing more than it sends.
+exec 3<>"/dev/tcp/127.0.0.1/$port"
+printf 'GET / HTTP/1.0\r\n\r\n' >&3
+exec 3>&-
+exec 3<>"/dev/tcp/127.0.0.1/$port"
+printf 'CVRG\001\000\001\000\144\000\000\000\000\000\000\000abc' >&3
+exec 3>&-
+for i in 1 2 3; do start_worker three "$i"; done
+wait_coordinator three
+if wait "$bad"; then fail "the worker with the wrong secret did not fail"; fi
+grep -q 'refused: wrong secret' "$work/coord-three.log" || fail "no log of the refused worker"
+grep -q 'wrong secret' "$work/worker-three-9.log" || fail "the refused worker did not say why"
+grep -q 'bad frame: not a converge frame' "$work/coord-three.log" || fail "garbage not reported"
+echo "three workers: $(grep 'done' "$work/coord-three.log" | tail -1)"
+cmp "$work/one.exr" "$work/three.exr" || fail "1 and 3 workers gave different files"
+
+# --- a worker killed mid-job: its units go to the other one ---
+start_coordinator killed
+start_worker killed 1
+victim=$last_worker
+start_worker killed 2
+for _ in $(seq 200); do
+  grep -q 'connected' "$work/coord-killed.log" && break
+  sleep 0.02
+done
+sleep 0.3
+kill -9 "$victim" 2>/dev/null || true
+wait_coordinator killed
+cmp "$work/one.exr" "$work/killed.exr" || fail "a killed worker changed the result"
+echo "killed worker: $(grep 'done' "$work/coord-killed.log" | tail -1)"
+
+# The files are real EXRs another tool reads.
+if command -v exrheader >/dev/null; then exrheader "$work/one.exr" >/dev/null || fail "exrheader"; fi
+echo "test_farm: all passed"
