@@ -70,9 +70,11 @@ void cv_farm_worker_lost(cv_farm *f, uint64_t worker_id);
 /* A UNIT_RESULT from the worker. A result that does not match its unit's
  * tile and sample range, or whose pixels are bad, is a protocol error
  * (CV_EPARSE/CV_EINVAL with err: close that connection); a duplicate or a
- * result for a finished or unknown job is dropped (0, *merged = 0). */
+ * result for a finished or unknown job is dropped (0, *merged = 0). When
+ * the unit had been handed out again to another worker, *cancel_holder is
+ * that worker's id (send it UNIT_CANCEL), else 0. */
 int cv_farm_result(cv_farm *f, uint64_t worker_id, const cv_msg_unit_result *r, int *merged,
-                   cv_error *err);
+                   uint64_t *cancel_holder, cv_error *err);
 
 typedef struct cv_farm_job_status {
   int done;            /* every sample merged */

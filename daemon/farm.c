@@ -225,8 +225,9 @@ void cv_farm_worker_lost(cv_farm *f, uint64_t worker_id) {
 }
 
 int cv_farm_result(cv_farm *f, uint64_t worker_id, const cv_msg_unit_result *r, int *merged,
-                   cv_error *err) {
+                   uint64_t *cancel_holder, cv_error *err) {
   *merged = 0;
+  *cancel_holder = 0;
   cv_unit u;
   job *j = NULL;
   /* Check the result against its unit before completing it: a bad result
@@ -259,6 +260,7 @@ int cv_farm_result(cv_farm *f, uint64_t worker_id, const cv_msg_unit_result *r, 
     cv_moments_free(&tile);
     return rc;
   }
+  uint64_t holder = cv_scheduler_holder(f->sched, r->unit_id);
   if (cv_scheduler_complete(f->sched, r->unit_id, worker_id, NULL) != CV_UNIT_ACCEPTED) {
     cv_moments_free(&tile); /* cannot happen: the unit was to be done a moment ago */
     return CV_OK;
@@ -268,6 +270,7 @@ int cv_farm_result(cv_farm *f, uint64_t worker_id, const cv_msg_unit_result *r, 
   if (rc) return rc;
   j->units_merged++;
   *merged = 1;
+  if (holder && holder != worker_id) *cancel_holder = holder;
   if (cv_scheduler_pass_done(f->sched, j->id)) {
     if (j->pass_end >= j->spec.spp)
       j->done = 1;

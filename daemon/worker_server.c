@@ -287,10 +287,20 @@ static void handle(cv_worker_server *s, conn *c, const cv_wire_msg *m, uint64_t 
         case CV_MSG_UNIT_RESULT: {
           cv_error err = {0};
           int merged;
-          if (cv_farm_result(s->farm, c->worker_id, &m->u.result, &merged, &err)) {
+          uint64_t other = 0;
+          if (cv_farm_result(s->farm, c->worker_id, &m->u.result, &merged, &other, &err)) {
             log_line("worker %llu (%s): bad result: %s", (unsigned long long)c->worker_id, c->name,
                      err.message);
             fail_conn(c, err.code ? err.code : CV_EPARSE, err.message);
+          } else if (other) {
+            /* The unit had been handed out again: its new holder can stop. */
+            for (size_t i = 0; i < s->num_conns; i++)
+              if (s->conns[i].worker_id == other && s->conns[i].state == READY) {
+                memset(&out, 0, sizeof out);
+                out.type = CV_MSG_UNIT_CANCEL;
+                out.u.cancel_unit_id = m->u.result.unit_id;
+                send_msg(&s->conns[i], &out);
+              }
           }
           return;
         }

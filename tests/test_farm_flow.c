@@ -99,8 +99,9 @@ static cv_farm *run(int workers, int chaos, uint64_t *job) {
       cv_msg_unit_result r = {a->unit_id,   a->x0,      a->y0, a->tile_w,       a->tile_h,
                               a->spp_begin, a->spp_end, 0.01f, pixels[order[k]]};
       int merged;
+      uint64_t other;
       cv_error err = {0};
-      if (cv_farm_result(f, 1 + (uint64_t)(order[k] % (size_t)workers), &r, &merged, &err))
+      if (cv_farm_result(f, 1 + (uint64_t)(order[k] % (size_t)workers), &r, &merged, &other, &err))
         CV_FAIL("result: %s", err.message);
     }
     now += 400; /* leases of 1000 ms: the dropped units expire after a few rounds */
@@ -136,10 +137,11 @@ static void test_refusals(void) {
   render(&a, px);
   cv_error err = {0};
   int merged;
+  uint64_t other;
   /* The wrong sample range for the unit. */
   cv_msg_unit_result r = {a.unit_id,   a.x0,          a.y0, a.tile_w, a.tile_h,
                           a.spp_begin, a.spp_end + 1, 0.0f, px};
-  ASSERT_EQ(cv_farm_result(f, 1, &r, &merged, &err), CV_EINVAL);
+  ASSERT_EQ(cv_farm_result(f, 1, &r, &merged, &other, &err), CV_EINVAL);
   ASSERT_TRUE(strstr(err.message, "the unit is") != NULL);
   /* Pixels whose counts do not add up to the range (another unit's
    * pixels): refused; the unit stays to be done. */
@@ -148,12 +150,35 @@ static void test_refusals(void) {
                            a.spp_begin, a.spp_end, 0.0f, px};
   memset(px, 0, CV_WIRE_PIXEL_BYTES); /* first pixel: 0 samples */
   cv_error_clear(&err);
-  ASSERT_EQ(cv_farm_result(f, 2, &r, &merged, &err), CV_EINVAL);
+  ASSERT_EQ(cv_farm_result(f, 2, &r, &merged, &other, &err), CV_EINVAL);
   ASSERT_TRUE(strstr(err.message, "rejected samples for a range") != NULL);
   /* An unknown unit is dropped, not merged. */
   r.unit_id = 999999;
-  ASSERT_OK(cv_farm_result(f, 2, &r, &merged, NULL));
+  ASSERT_OK(cv_farm_result(f, 2, &r, &merged, &other, NULL));
   ASSERT_EQ(merged, 0);
+  /* A unit whose lease ran out goes to another worker; when the first one
+   * reports after all, the result is merged and the new holder is named so
+   * it can be told to stop. */
+  {
+    uint64_t job2;
+    cv_farm *g = new_job(&job2);
+    cv_msg_unit_assign first, again;
+    ASSERT_EQ(cv_farm_next(g, 1, 0, &first, 1), 1u);
+    ASSERT_EQ(cv_farm_expire(g, 5000), 1u);
+    ASSERT_EQ(cv_farm_next(g, 2, 5000, &again, 1), 1u);
+    ASSERT_EQ(again.unit_id, first.unit_id);
+    render(&first, px);
+    cv_msg_unit_result late = {first.unit_id, first.x0,     first.y0,
+                               first.tile_w,  first.tile_h, first.spp_begin,
+                               first.spp_end, 0.0f,         px};
+    ASSERT_OK(cv_farm_result(g, 1, &late, &merged, &other, NULL));
+    ASSERT_EQ(merged, 1);
+    ASSERT_EQ(other, 2u);
+    /* The new holder's copy is a duplicate now. */
+    ASSERT_OK(cv_farm_result(g, 2, &late, &merged, &other, NULL));
+    ASSERT_EQ(merged, 0);
+    cv_farm_free(g);
+  }
   /* Bad jobs and scenes. */
   cv_farm_job_spec spec = {0};
   cv_error_clear(&err);
