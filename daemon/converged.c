@@ -13,9 +13,11 @@
 #include "cv_auth.h"
 #include "cv_farm.h"
 #include "cv_image.h"
+#include "cv_merge.h"
 #include "cv_worker_server.h"
 
 #include <errno.h>
+#include <sodium.h>
 #include <getopt.h>
 #include <signal.h>
 #include <stdio.h>
@@ -85,6 +87,46 @@ static int register_scene(cv_farm *farm, const char *state, const char *scene,
   if (!f || fputs(scene, f) < 0 || fclose(f) != 0)
     return cv_error_set(err, CV_EIO, path, 0, "cannot write: %s", strerror(errno));
   return cv_farm_add_scene(farm, path, entry, hash, err);
+}
+
+/* Where a --run-job job keeps its checkpoint: named by a hash of the scene
+ * and every setting, so a restart with the same command resumes it and a
+ * different job never reads it. */
+static void checkpoint_path(const char *state, const cv_farm_job_spec *spec, char *out,
+                            size_t size) {
+  char text[512];
+  int n = snprintf(text, sizeof text,
+                   "%ux%u seed %llu depth %u rr %u strategy %u spp %u pass %u "
+                   "tile %u unit %u",
+                   spec->width, spec->height, (unsigned long long)spec->seed, spec->max_depth,
+                   spec->rr_start_depth, spec->strategy, spec->spp, spec->pass_spp, spec->tile,
+                   spec->unit_spp);
+  unsigned char h[crypto_hash_sha256_BYTES];
+  crypto_hash_sha256_state st;
+  crypto_hash_sha256_init(&st);
+  crypto_hash_sha256_update(&st, spec->scene_hash, CV_WIRE_HASH_BYTES);
+  crypto_hash_sha256_update(&st, (const unsigned char *)text, (unsigned long long)n);
+  crypto_hash_sha256_final(&st, h);
+  char hex[17];
+  for (int i = 0; i < 8; i++) snprintf(hex + 2 * i, 3, "%02x", h[i]);
+  snprintf(out, size, "%s/jobs/%s.ckpt", state, hex);
+}
+
+typedef struct checkpointer {
+  char path[4400];
+} checkpointer;
+
+/* After every pass: the frame to disk, atomically, before the next pass. */
+static void on_pass(void *user, uint64_t job_id, uint32_t pass, uint32_t spp, const cv_merge *m) {
+  const checkpointer *c = user;
+  cv_error err = {0};
+  char buf[CV_ERROR_MESSAGE_MAX + 300];
+  if (cv_merge_checkpoint_write(m, c->path, &err))
+    fprintf(stderr, "converged: job %llu pass %u: checkpoint failed: %s\n",
+            (unsigned long long)job_id, pass, cv_error_format(&err, buf, sizeof buf));
+  else
+    fprintf(stderr, "converged: job %llu pass %u (%u spp) checkpointed\n",
+            (unsigned long long)job_id, pass, spp);
 }
 
 int main(int argc, char **argv) {
@@ -263,10 +305,30 @@ int main(int argc, char **argv) {
   uint64_t job = 0;
   int status = 1;
   if (cv_farm_new((uint32_t)lease, &farm, &err)) goto fail;
+  static checkpointer ckpt;
   if (run_scene) {
-    if (register_scene(farm, state, run_scene, spec.scene_hash, &err) ||
-        cv_farm_add_job(farm, &spec, &job, &err))
+    if (register_scene(farm, state, run_scene, spec.scene_hash, &err)) goto fail;
+    char jobs[4200];
+    snprintf(jobs, sizeof jobs, "%s/jobs", state);
+    if (make_dir(jobs)) {
+      cv_error_set(&err, CV_EIO, jobs, 0, "cannot create: %s", strerror(errno));
       goto fail;
+    }
+    checkpoint_path(state, &spec, ckpt.path, sizeof ckpt.path);
+    cv_merge *resumed = NULL;
+    cv_error cerr = {0};
+    int rc = cv_merge_checkpoint_read(ckpt.path, &resumed, &cerr);
+    if (rc == CV_OK) {
+      fprintf(stderr, "converged: resuming the job from its checkpoint at %u spp\n",
+              cv_merge_frame_samples(resumed));
+      if (cv_farm_resume_job(farm, &spec, resumed, &job, &err)) goto fail;
+    } else {
+      if (rc != CV_ENOTFOUND)
+        fprintf(stderr, "converged: ignoring the checkpoint: %s\n",
+                cv_error_format(&cerr, buf, sizeof buf));
+      if (cv_farm_add_job(farm, &spec, &job, &err)) goto fail;
+    }
+    cv_farm_on_pass(farm, on_pass, &ckpt);
   }
   cv_worker_server_config cfg = {listen_addr, &secret, (uint32_t)heartbeat, (uint32_t)lease, 1024};
   if (cv_worker_server_new(&cfg, farm, &server, &err)) goto fail;

@@ -54,6 +54,20 @@ typedef struct cv_farm_job_spec {
  * Returns 0 or CV_EINVAL/CV_ENOTFOUND/CV_ENOMEM with err. */
 int cv_farm_add_job(cv_farm *f, const cv_farm_job_spec *spec, uint64_t *job_id, cv_error *err);
 
+/* cv_farm_add_job for a job that was interrupted: its frame so far (merged,
+ * taken whatever the result: e.g. read from a checkpoint) must hold the same
+ * samples in every tile, a pass boundary, and match the spec's size; the job
+ * goes on from there, so no completed pass is rendered again. */
+typedef struct cv_merge cv_merge;
+int cv_farm_resume_job(cv_farm *f, const cv_farm_job_spec *spec, cv_merge *merged, uint64_t *job_id,
+                       cv_error *err);
+
+/* Called when a job's pass is complete, before the next one starts: the
+ * moment to checkpoint (merge is borrowed, whole at spp samples). */
+typedef void (*cv_farm_pass_cb)(void *user, uint64_t job_id, uint32_t pass, uint32_t spp,
+                                const cv_merge *merge);
+void cv_farm_on_pass(cv_farm *f, cv_farm_pass_cb cb, void *user);
+
 /* Up to max units for the worker, as the UNIT_ASSIGN messages to send. */
 size_t cv_farm_next(cv_farm *f, uint64_t worker_id, uint64_t now_ms, cv_msg_unit_assign *out,
                     size_t max);

@@ -35,7 +35,14 @@ struct cv_farm {
   job *jobs;
   size_t num_jobs;
   uint64_t next_job_id;
+  cv_farm_pass_cb on_pass;
+  void *on_pass_user;
 };
+
+void cv_farm_on_pass(cv_farm *f, cv_farm_pass_cb cb, void *user) {
+  f->on_pass = cb;
+  f->on_pass_user = user;
+}
 
 int cv_farm_new(uint32_t lease_ms, cv_farm **out, cv_error *err) {
   if (sodium_init() < 0)
@@ -144,19 +151,27 @@ static int start_pass(cv_farm *f, job *j, cv_error *err) {
   return CV_OK;
 }
 
-int cv_farm_add_job(cv_farm *f, const cv_farm_job_spec *spec, uint64_t *job_id, cv_error *err) {
+/* Adds a job whose frame so far is `merged` (taken; NULL: a new one) and
+ * starts its next pass. */
+static int add_job(cv_farm *f, const cv_farm_job_spec *spec, cv_merge *merged, uint64_t *job_id,
+                   cv_error *err) {
   const scene *s = find_scene(f, spec->scene_hash);
-  if (!s) return cv_error_set(err, CV_ENOTFOUND, "job", 0, "no scene of that hash");
-  if (!spec->spp || spec->spp > CV_WIRE_MAX_SPP || !spec->pass_spp)
-    return cv_error_set(err, CV_EINVAL, "job", 0,
-                        "%u spp in passes of %u: must be 1 to %u, passes at least 1", spec->spp,
-                        spec->pass_spp, CV_WIRE_MAX_SPP);
+  int rc = CV_OK;
   const char *options = spec->scene_options ? spec->scene_options : "{}";
-  if (strlen(options) > CV_WIRE_OPTIONS_MAX)
-    return cv_error_set(err, CV_ELIMIT, "job", 0, "scene options over %d bytes",
-                        CV_WIRE_OPTIONS_MAX);
-  job *grown = realloc(f->jobs, (f->num_jobs + 1) * sizeof *grown);
-  if (!grown) return cv_error_set(err, CV_ENOMEM, "farm", 0, "out of memory");
+  if (!s)
+    rc = cv_error_set(err, CV_ENOTFOUND, "job", 0, "no scene of that hash");
+  else if (!spec->spp || spec->spp > CV_WIRE_MAX_SPP || !spec->pass_spp)
+    rc = cv_error_set(err, CV_EINVAL, "job", 0,
+                      "%u spp in passes of %u: must be 1 to %u, passes at least 1", spec->spp,
+                      spec->pass_spp, CV_WIRE_MAX_SPP);
+  else if (strlen(options) > CV_WIRE_OPTIONS_MAX)
+    rc = cv_error_set(err, CV_ELIMIT, "job", 0, "scene options over %d bytes", CV_WIRE_OPTIONS_MAX);
+  job *grown = rc ? NULL : realloc(f->jobs, (f->num_jobs + 1) * sizeof *grown);
+  if (!rc && !grown) rc = cv_error_set(err, CV_ENOMEM, "farm", 0, "out of memory");
+  if (rc) {
+    cv_merge_free(merged);
+    return rc;
+  }
   f->jobs = grown;
   job *j = &f->jobs[f->num_jobs];
   memset(j, 0, sizeof *j);
@@ -165,11 +180,18 @@ int cv_farm_add_job(cv_farm *f, const cv_farm_job_spec *spec, uint64_t *job_id, 
   snprintf(j->options, sizeof j->options, "%s", options);
   j->spec.scene_options = NULL;
   j->scene = (size_t)(s - f->scenes);
-  int rc = cv_merge_new(spec->width, spec->height, spec->tile, &j->merge, err);
-  if (!rc)
+  j->merge = merged;
+  if (!merged) rc = cv_merge_new(spec->width, spec->height, spec->tile, &j->merge, err);
+  if (!rc) {
+    /* A resumed frame starts the job at its samples (a pass boundary). */
+    j->pass_end = cv_merge_frame_samples(j->merge);
     rc = cv_scheduler_add_job(f->sched, j->id, spec->priority, spec->width, spec->height,
                               spec->tile, spec->unit_spp, err);
-  if (!rc) rc = start_pass(f, j, err);
+  }
+  if (!rc && j->pass_end >= spec->spp)
+    j->done = 1;
+  else if (!rc)
+    rc = start_pass(f, j, err);
   if (rc) {
     cv_merge_free(j->merge);
     return rc;
@@ -178,6 +200,31 @@ int cv_farm_add_job(cv_farm *f, const cv_farm_job_spec *spec, uint64_t *job_id, 
   f->next_job_id++;
   *job_id = j->id;
   return CV_OK;
+}
+
+int cv_farm_add_job(cv_farm *f, const cv_farm_job_spec *spec, uint64_t *job_id, cv_error *err) {
+  return add_job(f, spec, NULL, job_id, err);
+}
+
+int cv_farm_resume_job(cv_farm *f, const cv_farm_job_spec *spec, cv_merge *merged, uint64_t *job_id,
+                       cv_error *err) {
+  const cv_moments *frame = cv_merge_frame(merged);
+  uint32_t spp = cv_merge_frame_samples(merged),
+           tiles_x = (spec->width + spec->tile - 1) / spec->tile;
+  uint32_t tiles_y = (spec->height + spec->tile - 1) / spec->tile;
+  int even = (uint32_t)frame->width == spec->width && (uint32_t)frame->height == spec->height &&
+             cv_merge_tile_samples(merged, tiles_x - 1, tiles_y - 1) == spp;
+  for (uint32_t ty = 0; even && ty < tiles_y; ty++)
+    for (uint32_t tx = 0; even && tx < tiles_x; tx++)
+      even = cv_merge_tile_samples(merged, tx, ty) == spp;
+  if (!even || cv_merge_held(merged)) {
+    cv_merge_free(merged);
+    return cv_error_set(err, CV_EINVAL, "job", 0,
+                        "the frame to resume from is not a %ux%u frame in %u-pixel tiles at one "
+                        "pass boundary",
+                        spec->width, spec->height, spec->tile);
+  }
+  return add_job(f, spec, merged, job_id, err);
 }
 
 size_t cv_farm_next(cv_farm *f, uint64_t worker_id, uint64_t now_ms, cv_msg_unit_assign *out,
@@ -272,6 +319,7 @@ int cv_farm_result(cv_farm *f, uint64_t worker_id, const cv_msg_unit_result *r, 
   *merged = 1;
   if (holder && holder != worker_id) *cancel_holder = holder;
   if (cv_scheduler_pass_done(f->sched, j->id)) {
+    if (f->on_pass) f->on_pass(f->on_pass_user, j->id, j->pass, j->pass_end, j->merge);
     if (j->pass_end >= j->spec.spp)
       j->done = 1;
     else if ((rc = start_pass(f, j, err)))

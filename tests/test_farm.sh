@@ -5,7 +5,8 @@
 # the middle of a job changes nothing either (its units are handed out
 # again); a worker with the wrong secret is refused (and logged) while the
 # coordinator goes on serving the others; garbage bytes and a truncated frame
-# on the worker port close only that connection.
+# on the worker port close only that connection; a coordinator killed with
+# SIGKILL mid-job resumes from its last pass checkpoint when started again.
 set -euo pipefail
 build=${CV_BUILD_DIR:-$(cd "$(dirname "$0")/../build" && pwd)}
 converged=$build/daemon/converged
@@ -99,6 +100,34 @@ kill -9 "$victim" 2>/dev/null || true
 wait_coordinator killed
 cmp "$work/one.exr" "$work/killed.exr" || fail "a killed worker changed the result"
 echo "killed worker: $(grep 'done' "$work/coord-killed.log" | tail -1)"
+
+# --- the coordinator killed mid-job and started again: it resumes from its
+# last pass checkpoint, renders no completed pass again, and the file is the
+# same. A fixed port, so the (reconnecting) worker finds the new process. ---
+fixed=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+restart_args=(--state "$work/state-restart" --workers-listen "127.0.0.1:$fixed" "${job_args[@]}"
+              -o "$work/restart.exr")
+"$converged" "${restart_args[@]}" 2>"$work/coord-restart-1.log" &
+cpid=$!
+pids+=("$cpid")
+for _ in $(seq 100); do grep -q '(port' "$work/coord-restart-1.log" && break; sleep 0.05; done
+"$worker" --coordinator "127.0.0.1:$fixed" --secret-file "$work/state-restart/worker-secret" \
+  --threads 1 --cache "$work/cache-restart" --name wr 2>"$work/worker-restart.log" &
+pids+=("$!")
+for _ in $(seq 600); do grep -q 'pass 1 (32 spp) checkpointed' "$work/coord-restart-1.log" && break; sleep 0.01; done
+kill -9 "$cpid"
+wait "$cpid" 2>/dev/null || true
+grep -q 'pass 4 (128 spp) checkpointed' "$work/coord-restart-1.log" && fail "the job finished before the kill"
+"$converged" "${restart_args[@]}" 2>"$work/coord-restart-2.log" &
+cpid=$!
+pids+=("$cpid")
+wait_coordinator restart
+resumed=$(sed -n 's/.*resuming the job from its checkpoint at \([0-9]*\) spp.*/\1/p' "$work/coord-restart-2.log")
+[ -n "$resumed" ] && [ "$resumed" -ge 32 ] || fail "the restarted coordinator did not resume"
+first=$(sed -n 's/.*pass [0-9]* (\([0-9]*\) spp) checkpointed.*/\1/p' "$work/coord-restart-2.log" | head -1)
+[ "$first" -gt "$resumed" ] || fail "a completed pass was rendered again"
+cmp "$work/one.exr" "$work/restart.exr" || fail "the resumed job gave a different file"
+echo "restarted coordinator: resumed at $resumed spp; $(grep 'done' "$work/coord-restart-2.log" | tail -1)"
 
 # The files are real EXRs another tool reads.
 if command -v exrheader >/dev/null; then exrheader "$work/one.exr" >/dev/null || fail "exrheader"; fi

@@ -5,6 +5,7 @@
  * that vanishes (its units expire and go to others), the merged frame is
  * bit-identical. Results that do not match their unit are refused. */
 #include "cv_farm.h"
+#include "cv_merge.h"
 #include "cv_render.h"
 #include "cv_test.h"
 #include "test_util.h"
@@ -178,6 +179,34 @@ static void test_refusals(void) {
     ASSERT_OK(cv_farm_result(g, 2, &late, &merged, &other, NULL));
     ASSERT_EQ(merged, 0);
     cv_farm_free(g);
+  }
+  /* Resuming from a frame that is not a pass boundary of this job's grid. */
+  {
+    cv_farm_job_spec rs = {0};
+    unsigned char h[CV_WIRE_HASH_BYTES];
+    ASSERT_OK(cv_farm_add_scene(f, scene_path, "cornell-box.builtin", h, NULL));
+    memcpy(rs.scene_hash, h, sizeof h);
+    rs.width = W;
+    rs.height = H;
+    rs.max_depth = 8;
+    rs.spp = 20;
+    rs.pass_spp = 8;
+    rs.tile = 16;
+    rs.unit_spp = 3;
+    cv_merge *wrong;
+    ASSERT_OK(cv_merge_new(W + 1, H, 16, &wrong, NULL));
+    uint64_t id;
+    cv_error_clear(&err);
+    ASSERT_EQ(cv_farm_resume_job(f, &rs, wrong, &id, &err), CV_EINVAL);
+    ASSERT_TRUE(strstr(err.message, "pass boundary") != NULL);
+    cv_merge *uneven;
+    ASSERT_OK(cv_merge_new(W, H, 16, &uneven, NULL));
+    cv_moments t;
+    cv_merge_outcome o;
+    ASSERT_OK(cv_moments_init(&t, 0, 0, 16, 16));
+    for (int i = 0; i < 256; i++) t.pixels[i].n = 3;
+    ASSERT_OK(cv_merge_offer(uneven, 0, 3, &t, &o, NULL));
+    ASSERT_EQ(cv_farm_resume_job(f, &rs, uneven, &id, NULL), CV_EINVAL);
   }
   /* Bad jobs and scenes. */
   cv_farm_job_spec spec = {0};
