@@ -28,3 +28,8 @@ run_target('bench-estimate', command: [bench_estimate_exe])
 bench_ingest_exe = executable('bench_ingest', 'bench_ingest.c',
   dependencies: [farm_dep, threads_dep])
 run_target('bench-ingest', command: [bench_ingest_exe])
+
+# `ninja -C build bench-farm`: one job on 1 and on 2 real worker processes
+# (one render thread each): wall times, speed-up, identical files.
+run_target('bench-farm', command: [files('farm_scaling.sh'), meson.project_build_root()],
+  depends: [converged_exe, worker_exe])

@@ -12,7 +12,7 @@ build_packages=(
 # External readers the tests check our EXR files with.
 test_packages=(openexr openimageio-tools)
 # Reference renderers the benchmark races against.
-bench_packages=(embree-tools blender)
+bench_packages=(embree-tools blender bc)
 
 wanted=("${build_packages[@]}")
 case "${1:-build}" in
