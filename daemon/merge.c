@@ -3,10 +3,10 @@
 #include "cv_merge.h"
 
 #include "cv_crc32c.h"
+#include "cv_files.h"
 
 #include <errno.h>
 #include <fcntl.h>
-#include <libgen.h>
 #include <limits.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -227,17 +227,6 @@ static int write_crc(FILE *f, const void *p, size_t n, uint32_t *crc) {
   return fwrite(p, 1, n, f) == n ? 0 : -1;
 }
 
-/* The new name lives in the folder: without syncing it a crash can lose the
- * rename. Best effort (some file systems refuse fsync on a folder). */
-static void sync_folder(const char *path) {
-  char copy[PATH_MAX];
-  if (snprintf(copy, sizeof copy, "%s", path) >= (int)sizeof copy) return;
-  int fd = open(dirname(copy), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (fd < 0) return;
-  (void)fsync(fd);
-  close(fd);
-}
-
 int cv_merge_checkpoint_write(const cv_merge *m, const char *path, cv_error *err) {
   char tmp[PATH_MAX];
   if (snprintf(tmp, sizeof tmp, "%s.tmp.%ld", path, (long)getpid()) >= (int)sizeof tmp)
@@ -288,7 +277,7 @@ int cv_merge_checkpoint_write(const cv_merge *m, const char *path, cv_error *err
     return cv_error_set(err, CV_EIO, path, 0, "cannot rename the checkpoint into place: %s",
                         strerror(saved));
   }
-  sync_folder(path);
+  cv_sync_parent_folder(path);
   return CV_OK;
 }
 

@@ -1,10 +1,10 @@
 /* auth.c: key files and the challenge-response MACs of cv_auth.h, on
  * libsodium. */
 #include "cv_auth.h"
+#include "cv_files.h"
 
 #include <errno.h>
 #include <fcntl.h>
-#include <libgen.h>
 #include <limits.h>
 #include <sodium.h>
 #include <stdio.h>
@@ -47,19 +47,6 @@ static int write_all(int fd, const char *buf, size_t n) {
   return 0;
 }
 
-/* The new name lives in the directory: without syncing it a crash could lose
- * the file after workers were given its secret. Best effort: some file
- * systems refuse fsync on a directory. */
-static void sync_parent_dir(const char *path) {
-  char copy[PATH_MAX];
-  if (snprintf(copy, sizeof copy, "%s", path) >= (int)sizeof copy) return;
-  int dfd = open(dirname(copy), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (dfd < 0) return;
-  (void)fsync(dfd);
-  close(dfd);
-}
-
-/* cv_auth_key_create; *existed tells a lost creation race from a failure. */
 static int create_key_file(const char *path, int *existed, cv_error *err) {
   *existed = 0;
   if (cv_auth_init(err) != CV_OK) return CV_EINTERNAL;
@@ -93,7 +80,7 @@ static int create_key_file(const char *path, int *existed, cv_error *err) {
   if (rc != CV_OK)
     unlink(path);
   else
-    sync_parent_dir(path);
+    cv_sync_parent_folder(path);
   return rc;
 }
 

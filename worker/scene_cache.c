@@ -3,6 +3,7 @@
  * from SCENE_CHUNK frames (checked against the hash before use), the scene
  * options a unit carries, and the one loaded scene the render thread keeps. */
 #include "cv_worker.h"
+#include "cv_files.h"
 
 #include <errno.h>
 #include <fcntl.h>
@@ -178,20 +179,6 @@ int cv__cache_begin(cv__scene_cache *c, const unsigned char hash[CV_WIRE_HASH_BY
   return CV_OK;
 }
 
-/* Syncs the directory holding path, so a rename into it survives a crash. */
-static void sync_parent(const char *path) {
-  char dir[PATH_MAX];
-  snprintf(dir, sizeof dir, "%s", path);
-  char *slash = strrchr(dir, '/');
-  if (!slash) return;
-  *slash = '\0';
-  int fd = open(dir[0] ? dir : "/", O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (fd >= 0) {
-    fsync(fd);
-    close(fd);
-  }
-}
-
 static int finish(cv__scene_cache *c, cv_error *err) {
   unsigned char got[CV_WIRE_HASH_BYTES];
   crypto_hash_sha256_final(&c->sha, got);
@@ -217,7 +204,7 @@ static int finish(cv__scene_cache *c, cv_error *err) {
       rc = cv_error_set(err, CV_EIO, c->final_path, 0, "cannot rename into place: %s",
                         strerror(errno));
     else {
-      sync_parent(c->final_path);
+      cv_sync_parent_folder(c->final_path);
       c->downloading = 0; /* nothing left to unlink */
     }
   }
