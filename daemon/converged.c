@@ -5,13 +5,14 @@
  * whatever workers connect, writes the merged frame as an EXR and exits:
  * what the farm tests drive.
  *
- *   converged --state DIR [--workers-listen HOST:PORT] [--secret-file F]
+ *   converged --state DIR [--workers-listen HOST:PORT] [--http HOST:PORT] [--secret-file F]
  *             [--token-file F] [--heartbeat-ms N] [--lease-ms N]
  *             [--run-job SCENE --spp N -o OUT.exr [--width W] [--height H]
  *              [--seed S] [--max-depth D] [--tile T] [--unit-spp U]
  *              [--pass-spp P]] */
 #include "cv_auth.h"
 #include "cv_farm.h"
+#include "cv_http_api.h"
 #include "cv_image.h"
 #include "cv_merge.h"
 #include "cv_worker_server.h"
@@ -36,7 +37,8 @@ static void on_signal(int sig) {
 
 static void usage(FILE *to) {
   fprintf(to,
-          "usage: converged --state DIR [--workers-listen HOST:PORT] [--secret-file FILE]\n"
+          "usage: converged --state DIR [--workers-listen HOST:PORT] [--http HOST:PORT]\n"
+          "                 [--secret-file FILE]\n"
           "                 [--token-file FILE] [--heartbeat-ms N] [--lease-ms N]\n"
           "                 [--run-job SCENE --spp N -o OUT.exr [--width W] [--height H]\n"
           "                  [--seed S] [--max-depth D] [--tile T] [--unit-spp U] "
@@ -131,7 +133,7 @@ static void on_pass(void *user, uint64_t job_id, uint32_t pass, uint32_t spp, co
 
 int main(int argc, char **argv) {
   const char *state = NULL, *listen_addr = "127.0.0.1:8471", *secret_file = NULL;
-  const char *token_file = NULL, *run_scene = NULL, *out_path = NULL;
+  const char *token_file = NULL, *run_scene = NULL, *out_path = NULL, *http_addr = NULL;
   long long heartbeat = 1000, lease = 10000;
   cv_farm_job_spec spec = {0};
   spec.width = 256;
@@ -205,9 +207,10 @@ int main(int argc, char **argv) {
         out_path = optarg;
         break;
       case O_HTTP:
+        http_addr = optarg;
+        break;
       case O_CONFIG:
-        fprintf(stderr, "converged: %s: the HTTP API and the config file are not built yet\n",
-                ch == O_HTTP ? "--http" : "--config");
+        fprintf(stderr, "converged: --config: the config file is not built yet\n");
         return 2;
       case 'h':
         usage(stdout);
@@ -298,10 +301,10 @@ int main(int argc, char **argv) {
   if ((token_file ? cv_auth_key_load(token_path, &token, &err)
                   : cv_auth_key_ensure(token_path, &token, &created, &err)))
     return die("%s", cv_error_format(&err, buf, sizeof buf));
-  cv_auth_key_wipe(&token); /* for the HTTP API, which is not built yet */
 
   cv_farm *farm = NULL;
   cv_worker_server *server = NULL;
+  cv_http_api *api = NULL;
   uint64_t job = 0;
   int status = 1;
   if (cv_farm_new((uint32_t)lease, &farm, &err)) goto fail;
@@ -334,18 +337,28 @@ int main(int argc, char **argv) {
   if (cv_worker_server_new(&cfg, farm, &server, &err)) goto fail;
   fprintf(stderr, "converged: listening for workers on %s (port %u)\n", listen_addr,
           cv_worker_server_port(server));
+  if (http_addr) {
+    if (cv_http_api_new(http_addr, farm, server, &token, &api, &err)) goto fail;
+    fprintf(stderr, "converged: serving HTTP on %s (http port %u)\n", http_addr,
+            cv_http_api_port(api));
+  }
   signal(SIGINT, on_signal);
   signal(SIGTERM, on_signal);
   signal(SIGPIPE, SIG_IGN);
   double t0 = cv__monotonic_seconds();
   cv_farm_job_status js = {0};
   while (!stop_requested) {
-    if (cv_worker_server_poll(server, 100)) {
+    /* With HTTP, short rounds: a request waits at most one of them. */
+    if (cv_worker_server_poll(server, api ? 10 : 100)) {
       cv_error_set(&err, CV_EIO, NULL, 0, "poll failed: %s", strerror(errno));
       goto fail;
     }
-    if (job && cv_farm_job_status_get(farm, job, &js) == 0 && js.done) break;
+    cv_http_api_run(api);
+    if (job && cv_farm_job_status_get(farm, job, &js) == 0 && (js.done || js.cancelled)) break;
   }
+  if (job && js.cancelled)
+    fprintf(stderr, "converged: job %llu cancelled at %u spp\n", (unsigned long long)job,
+            js.spp_merged);
   if (job && js.done) {
     cv_image img;
     if (cv_image_from_moments(&img, cv_farm_job_frame(farm, job), &err)) goto fail;
@@ -363,13 +376,15 @@ int main(int argc, char **argv) {
   cv_worker_server_say_bye(server);
   for (int i = 0; i < 50 && cv_worker_server_connections(server); i++)
     (void)cv_worker_server_poll(server, 20);
-  status = job && !js.done ? 1 : 0;
+  status = job && !js.done && !js.cancelled ? 1 : 0;
   goto done;
 fail:
   fprintf(stderr, "converged: %s\n", cv_error_format(&err, buf, sizeof buf));
 done:
+  cv_http_api_free(api);
   cv_worker_server_free(server);
   cv_farm_free(farm);
   cv_auth_key_wipe(&secret);
+  cv_auth_key_wipe(&token);
   return status;
 }

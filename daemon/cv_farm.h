@@ -92,6 +92,8 @@ int cv_farm_result(cv_farm *f, uint64_t worker_id, const cv_msg_unit_result *r, 
 
 typedef struct cv_farm_job_status {
   int done;            /* every sample merged */
+  int cancelled;       /* cv_farm_cancel_job: no more units are handed out */
+  uint32_t spp;        /* the job's sample count */
   uint32_t spp_merged; /* every pixel has at least this many */
   uint32_t pass;       /* 1-based */
   uint64_t units_merged, duplicates, reassigned;
@@ -99,6 +101,14 @@ typedef struct cv_farm_job_status {
 
 /* CV_ENOTFOUND for an unknown job. */
 int cv_farm_job_status_get(const cv_farm *f, uint64_t job_id, cv_farm_job_status *out);
+
+/* The ids of up to max jobs, oldest first; returns how many there are. */
+size_t cv_farm_job_ids(const cv_farm *f, uint64_t *ids, size_t max);
+
+/* Cancels a job that is not done: its units are no longer handed out and
+ * late results are dropped. Returns 0, CV_ENOTFOUND, or CV_EINVAL (done or
+ * cancelled already, with err). */
+int cv_farm_cancel_job(cv_farm *f, uint64_t job_id, cv_error *err);
 
 /* The job's merged frame (borrowed; changes as results merge). */
 const cv_moments *cv_farm_job_frame(const cv_farm *f, uint64_t job_id);

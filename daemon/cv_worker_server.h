@@ -49,6 +49,17 @@ size_t cv_worker_server_workers(const cv_worker_server *s);
  * cv_worker_server_connections is 0 to let the frames go out. */
 void cv_worker_server_say_bye(cv_worker_server *s);
 
+typedef struct cv_worker_info {
+  uint64_t worker_id;
+  char name[CV_WIRE_NAME_MAX + 1];
+  char peer[64];
+  uint16_t cores;
+  uint64_t connected_ms; /* how long ago it authenticated */
+} cv_worker_info;
+
+/* The authenticated workers, up to max; returns how many there are. */
+size_t cv_worker_server_list(const cv_worker_server *s, cv_worker_info *out, size_t max);
+
 /* Open connections (authenticated or not). */
 size_t cv_worker_server_connections(const cv_worker_server *s);
 

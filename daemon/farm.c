@@ -24,7 +24,7 @@ typedef struct job {
   size_t scene; /* index into cv_farm.scenes (which may move as it grows) */
   cv_merge *merge;
   uint32_t pass, pass_end; /* current pass (1-based) ends at pass_end samples */
-  int done;
+  int done, cancelled;
   uint64_t units_merged;
 } job;
 
@@ -334,11 +334,30 @@ int cv_farm_job_status_get(const cv_farm *f, uint64_t job_id, cv_farm_job_status
   cv_scheduler_job_stats st = {0};
   (void)cv_scheduler_job_stats_get(f->sched, job_id, &st);
   out->done = j->done;
+  out->cancelled = j->cancelled;
+  out->spp = j->spec.spp;
   out->spp_merged = cv_merge_frame_samples(j->merge);
   out->pass = j->pass;
   out->units_merged = j->units_merged;
   out->duplicates = st.duplicates;
   out->reassigned = st.reassigned;
+  return CV_OK;
+}
+
+size_t cv_farm_job_ids(const cv_farm *f, uint64_t *ids, size_t max) {
+  for (size_t i = 0; i < f->num_jobs && i < max; i++) ids[i] = f->jobs[i].id;
+  return f->num_jobs;
+}
+
+int cv_farm_cancel_job(cv_farm *f, uint64_t job_id, cv_error *err) {
+  job *j = find_job(f, job_id);
+  if (!j)
+    return cv_error_set(err, CV_ENOTFOUND, "job", 0, "no job %llu", (unsigned long long)job_id);
+  if (j->done || j->cancelled)
+    return cv_error_set(err, CV_EINVAL, "job", 0, "job %llu is %s already",
+                        (unsigned long long)job_id, j->done ? "done" : "cancelled");
+  (void)cv_scheduler_cancel_job(f->sched, job_id, NULL, 0);
+  j->cancelled = 1;
   return CV_OK;
 }
 

@@ -41,7 +41,7 @@ typedef struct conn {
   uint16_t cores;
   unsigned char client_nonce[CV_WIRE_NONCE_BYTES], server_nonce[CV_WIRE_NONCE_BYTES];
   uint32_t wants; /* units asked for and not yet given */
-  uint64_t last_heard_ms, opened_ms;
+  uint64_t last_heard_ms, opened_ms, welcomed_ms;
   /* A scene being streamed. */
   FILE *scene;
   unsigned char scene_hash[CV_WIRE_HASH_BYTES];
@@ -143,6 +143,25 @@ int cv_worker_server_new(const cv_worker_server_config *cfg, cv_farm *farm, cv_w
 uint16_t cv_worker_server_port(const cv_worker_server *s) { return s->port; }
 
 size_t cv_worker_server_connections(const cv_worker_server *s) { return s->num_conns; }
+
+size_t cv_worker_server_list(const cv_worker_server *s, cv_worker_info *out, size_t max) {
+  size_t n = 0;
+  uint64_t now = now_ms();
+  for (size_t i = 0; i < s->num_conns; i++) {
+    const conn *c = &s->conns[i];
+    if (c->state != READY) continue;
+    if (n < max) {
+      cv_worker_info *w = &out[n];
+      w->worker_id = c->worker_id;
+      memcpy(w->name, c->name, sizeof w->name);
+      memcpy(w->peer, c->peer, sizeof w->peer);
+      w->cores = c->cores;
+      w->connected_ms = now - c->welcomed_ms;
+    }
+    n++;
+  }
+  return n;
+}
 
 size_t cv_worker_server_workers(const cv_worker_server *s) {
   size_t n = 0;
@@ -269,6 +288,7 @@ static void handle(cv_worker_server *s, conn *c, const cv_wire_msg *m, uint64_t 
       cv_auth_coordinator_mac(s->cfg.secret, c->server_nonce, c->client_nonce, out.u.welcome.mac);
       send_msg(c, &out);
       c->state = READY;
+      c->welcomed_ms = now;
       log_line("worker %llu connected: %s (%s), %u cores", (unsigned long long)c->worker_id,
                c->name, c->peer, c->cores);
       return;

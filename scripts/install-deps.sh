@@ -10,7 +10,7 @@ build_packages=(
   libsqlite3-dev libpng-dev libjpeg-dev libsodium-dev
 )
 # External readers the tests check our EXR files with.
-test_packages=(openexr openimageio-tools)
+test_packages=(openexr openimageio-tools curl)
 # Reference renderers the benchmark races against.
 bench_packages=(embree-tools blender bc)
 

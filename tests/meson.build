@@ -82,6 +82,7 @@ sh_tests += [['test_exr_readers', 'integration', 60]]
 sh_tests += [['test_cli_denoise', 'integration', 120]]
 # --- the farm: converged and converge-worker processes on loopback ---
 sh_tests += [['test_farm', 'integration', 600]]
+sh_tests += [['test_http', 'integration', 300]]
 # (shell tests go here)
 
 foreach t : sh_tests
