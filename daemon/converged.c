@@ -67,8 +67,7 @@ static long long number(const char *flag, const char *text, long long lo, long l
 
 static int make_dir(const char *path) { return mkdir(path, 0700) == 0 || errno == EEXIST ? 0 : -1; }
 
-/* Registers the job's scene: a built-in name travels as a NAME.builtin file
- * holding the name (PROTOCOL.md), a file as itself. */
+/* Registers the job's scene: a file as itself, else a built-in name. */
 static int register_scene(cv_farm *farm, const char *state, const char *scene,
                           unsigned char hash[CV_WIRE_HASH_BYTES], cv_error *err) {
   struct stat st;
@@ -78,17 +77,11 @@ static int register_scene(cv_farm *farm, const char *state, const char *scene,
   }
   if (strchr(scene, '/') || strchr(scene, '.'))
     return cv_error_set(err, CV_ENOTFOUND, scene, 0, "no such scene file");
-  char dir[4096], path[4096 + 300], entry[300];
+  char dir[4096];
   if (snprintf(dir, sizeof dir, "%s/scenes", state) >= (int)sizeof dir)
     return cv_error_set(err, CV_EINVAL, state, 0, "state folder path too long");
   if (make_dir(dir)) return cv_error_set(err, CV_EIO, dir, 0, "cannot create: %s", strerror(errno));
-  if (snprintf(entry, sizeof entry, "%s.builtin", scene) >= (int)sizeof entry)
-    return cv_error_set(err, CV_EINVAL, scene, 0, "scene name too long");
-  snprintf(path, sizeof path, "%s/%s", dir, entry);
-  FILE *f = fopen(path, "wb");
-  if (!f || fputs(scene, f) < 0 || fclose(f) != 0)
-    return cv_error_set(err, CV_EIO, path, 0, "cannot write: %s", strerror(errno));
-  return cv_farm_add_scene(farm, path, entry, hash, err);
+  return cv_farm_add_builtin_scene(farm, dir, scene, hash, err);
 }
 
 /* Where a --run-job job keeps its checkpoint: named by a hash of the scene
@@ -338,7 +331,7 @@ int main(int argc, char **argv) {
   fprintf(stderr, "converged: listening for workers on %s (port %u)\n", listen_addr,
           cv_worker_server_port(server));
   if (http_addr) {
-    if (cv_http_api_new(http_addr, farm, server, &token, &api, &err)) goto fail;
+    if (cv_http_api_new(http_addr, farm, server, &token, state, &api, &err)) goto fail;
     fprintf(stderr, "converged: serving HTTP on %s (http port %u)\n", http_addr,
             cv_http_api_port(api));
   }

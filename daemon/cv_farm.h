@@ -32,6 +32,12 @@ void cv_farm_free(cv_farm *f);
 int cv_farm_add_scene(cv_farm *f, const char *path, const char *entry,
                       unsigned char hash[CV_WIRE_HASH_BYTES], cv_error *err);
 
+/* Registers the built-in scene name ("cornell-box"), which travels as a
+ * file NAME.builtin holding the name (PROTOCOL.md), written into dir.
+ * Returns 0, CV_ENOTFOUND (no such built-in scene), CV_EIO (with err). */
+int cv_farm_add_builtin_scene(cv_farm *f, const char *dir, const char *name,
+                              unsigned char hash[CV_WIRE_HASH_BYTES], cv_error *err);
+
 /* The registered scene of hash: its path (borrowed) and size, or NULL. */
 const char *cv_farm_scene_path(const cv_farm *f, const unsigned char hash[CV_WIRE_HASH_BYTES],
                                uint64_t *size);

@@ -119,6 +119,28 @@ int cv_farm_add_scene(cv_farm *f, const char *path, const char *entry,
   return CV_OK;
 }
 
+int cv_farm_add_builtin_scene(cv_farm *f, const char *dir, const char *name,
+                              unsigned char hash[CV_WIRE_HASH_BYTES], cv_error *err) {
+  /* The renderer's built-in scenes (worker/scene_builtin.c); checked here
+   * because a name no worker can load would never finish. */
+  static const char *const builtins[] = {"cornell-box"};
+  int known = 0;
+  for (size_t i = 0; i < sizeof builtins / sizeof builtins[0]; i++)
+    known |= strcmp(name, builtins[i]) == 0;
+  if (!known)
+    return cv_error_set(err, CV_ENOTFOUND, name, 0,
+                        "no built-in scene of that name (there is: cornell-box)");
+  char path[4096];
+  if (snprintf(path, sizeof path, "%s/%s.builtin", dir, name) >= (int)sizeof path)
+    return cv_error_set(err, CV_EINVAL, dir, 0, "scene folder path too long");
+  FILE *fp = fopen(path, "wb");
+  if (!fp || fputs(name, fp) < 0 || fclose(fp) != 0)
+    return cv_error_set(err, CV_EIO, path, 0, "cannot write: %s", strerror(errno));
+  char entry[300];
+  snprintf(entry, sizeof entry, "%s.builtin", name);
+  return cv_farm_add_scene(f, path, entry, hash, err);
+}
+
 static const scene *find_scene(const cv_farm *f, const unsigned char hash[CV_WIRE_HASH_BYTES]) {
   for (size_t i = 0; i < f->num_scenes; i++)
     if (memcmp(f->scenes[i].hash, hash, CV_WIRE_HASH_BYTES) == 0) return &f->scenes[i];

@@ -4,7 +4,13 @@
  * response from the farm's and the worker server's state at that moment. */
 #include "cv_http_api.h"
 
+#include "cv_image.h"
+
 #include <arpa/inet.h>
+#include <errno.h>
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
 #include <jansson.h>
 #include <microhttpd.h>
 #include <netinet/in.h>
@@ -13,12 +19,14 @@
 #include <string.h>
 
 #define MAX_LIST 4096
+#define MAX_BODY 65536 /* bytes of a request body (a job spec) */
 
 struct cv_http_api {
   struct MHD_Daemon *d;
   cv_farm *farm;
   cv_worker_server *workers;
   const cv_auth_key *token;
+  const char *state_dir;
   uint16_t port;
   uint64_t requests;
 };
@@ -59,6 +67,24 @@ static enum MHD_Result send_json(struct MHD_Connection *c, unsigned code, json_t
 
 static enum MHD_Result send_error(struct MHD_Connection *c, unsigned code, const char *message) {
   return send_json(c, code, json_pack("{s:s}", "error", message));
+}
+
+/* One request's body, gathered over the upload callbacks. */
+typedef struct request {
+  char *body;
+  size_t len;
+  int too_big;
+} request;
+
+static void request_done(void *cls, struct MHD_Connection *c, void **state,
+                         enum MHD_RequestTerminationCode why) {
+  (void)cls;
+  (void)c;
+  (void)why;
+  request *r = *state;
+  if (r) free(r->body);
+  free(r);
+  *state = NULL;
 }
 
 /* ---- handlers ---- */
@@ -132,6 +158,172 @@ static enum MHD_Result get_metrics(cv_http_api *a, struct MHD_Connection *c) {
   return send_text(c, MHD_HTTP_OK, "text/plain; version=0.0.4", body);
 }
 
+/* A whole number field of the job object in [lo, hi], or the default. */
+static int int_field(json_t *o, const char *key, long long lo, long long hi, long long def,
+                     long long *out, char *msg, size_t size) {
+  json_t *v = json_object_get(o, key);
+  if (!v) {
+    *out = def;
+    return 0;
+  }
+  if (!json_is_integer(v) || json_integer_value(v) < lo || json_integer_value(v) > hi) {
+    snprintf(msg, size, "'%s' must be a whole number from %lld to %lld", key, lo, hi);
+    return -1;
+  }
+  *out = json_integer_value(v);
+  return 0;
+}
+
+static int hex_hash(const char *text, unsigned char hash[CV_WIRE_HASH_BYTES]) {
+  if (strlen(text) != 2 * CV_WIRE_HASH_BYTES) return 0;
+  for (int i = 0; i < CV_WIRE_HASH_BYTES; i++) {
+    unsigned v;
+    if (sscanf(text + 2 * i, "%2x", &v) != 1 || !strchr("0123456789abcdef", text[2 * i]) ||
+        !strchr("0123456789abcdef", text[2 * i + 1]))
+      return 0;
+    hash[i] = (unsigned char)v;
+  }
+  return 1;
+}
+
+/* POST /api/jobs: a job of a built-in scene or of a registered scene hash,
+ * to a sample count. Every field is checked before anything is stored. */
+static enum MHD_Result post_job(cv_http_api *a, struct MHD_Connection *c, const request *r) {
+  char msg[256];
+  json_error_t jerr;
+  json_t *o = json_loadb(r->body ? r->body : "", r->len, JSON_REJECT_DUPLICATES, &jerr);
+  if (!o) {
+    snprintf(msg, sizeof msg, "the job is not valid JSON: %s (line %d, column %d)", jerr.text,
+             jerr.line, jerr.column);
+    return send_error(c, MHD_HTTP_BAD_REQUEST, msg);
+  }
+  static const char *const known[] = {"scene",    "spp",       "width",    "height",
+                                      "seed",     "max_depth", "priority", "tile",
+                                      "unit_spp", "pass_spp",  "goal"};
+  const char *key;
+  json_t *val;
+  enum MHD_Result done = MHD_NO;
+  int bad = !json_is_object(o);
+  if (bad) snprintf(msg, sizeof msg, "the job must be a JSON object");
+  json_object_foreach(o, key, val) {
+    int ok = 0;
+    for (size_t i = 0; i < sizeof known / sizeof known[0]; i++) ok |= strcmp(key, known[i]) == 0;
+    if (!ok && !bad) {
+      snprintf(msg, sizeof msg, "unknown field '%.100s'", key);
+      bad = 1;
+    }
+  }
+  if (!bad && json_object_get(o, "goal")) {
+    snprintf(msg, sizeof msg, "error goals are not served over HTTP yet: give \"spp\"");
+    bad = 1;
+  }
+  json_t *scene = json_object_get(o, "scene");
+  if (!bad && !json_is_string(scene)) {
+    snprintf(msg, sizeof msg, "'scene' (a built-in scene name or a scene's SHA-256) is required");
+    bad = 1;
+  }
+  long long spp = 0, w, h, seed, depth, prio, tile, unit, pass;
+  if (!bad && !json_object_get(o, "spp")) {
+    snprintf(msg, sizeof msg, "'spp' is required");
+    bad = 1;
+  }
+  if (!bad)
+    bad = int_field(o, "spp", 1, CV_WIRE_MAX_SPP, 0, &spp, msg, sizeof msg) ||
+          int_field(o, "width", 1, CV_WIRE_MAX_IMAGE_SIDE, 256, &w, msg, sizeof msg) ||
+          int_field(o, "height", 1, CV_WIRE_MAX_IMAGE_SIDE, 256, &h, msg, sizeof msg) ||
+          int_field(o, "seed", 0, 0x7FFFFFFF, 1, &seed, msg, sizeof msg) ||
+          int_field(o, "max_depth", 1, 1024, 8, &depth, msg, sizeof msg) ||
+          int_field(o, "priority", -100, 100, 0, &prio, msg, sizeof msg) ||
+          int_field(o, "tile", 8, 256, 32, &tile, msg, sizeof msg) ||
+          int_field(o, "unit_spp", 1, 4096, 16, &unit, msg, sizeof msg) ||
+          int_field(o, "pass_spp", 1, CV_WIRE_MAX_SPP, 64, &pass, msg, sizeof msg);
+  if (bad) {
+    done = send_error(c, MHD_HTTP_BAD_REQUEST, msg);
+    json_decref(o);
+    return done;
+  }
+  cv_farm_job_spec spec = {0};
+  cv_error err = {0};
+  const char *name = json_string_value(scene);
+  int rc;
+  if (hex_hash(name, spec.scene_hash)) {
+    uint64_t size;
+    rc = cv_farm_scene_path(a->farm, spec.scene_hash, &size) ? CV_OK : CV_ENOTFOUND;
+    if (rc) cv_error_set(&err, rc, name, 0, "no scene of that hash");
+  } else {
+    char dir[4096];
+    snprintf(dir, sizeof dir, "%s/scenes", a->state_dir);
+    if (mkdir(dir, 0700) != 0 && errno != EEXIST)
+      rc = cv_error_set(&err, CV_EIO, dir, 0, "cannot create: %s", strerror(errno));
+    else
+      rc = cv_farm_add_builtin_scene(a->farm, dir, name, spec.scene_hash, &err);
+  }
+  uint64_t id = 0;
+  if (!rc) {
+    spec.width = (uint32_t)w;
+    spec.height = (uint32_t)h;
+    spec.seed = (uint64_t)seed;
+    spec.max_depth = (uint16_t)depth;
+    spec.rr_start_depth = 3;
+    spec.spp = (uint32_t)spp;
+    spec.pass_spp = (uint32_t)pass;
+    spec.tile = (uint32_t)tile;
+    spec.unit_spp = (uint32_t)unit;
+    spec.priority = (int)prio;
+    rc = cv_farm_add_job(a->farm, &spec, &id, &err);
+  }
+  json_decref(o);
+  if (rc == CV_ENOTFOUND) return send_error(c, MHD_HTTP_NOT_FOUND, err.message);
+  if (rc == CV_EIO || rc == CV_ENOMEM)
+    return send_error(c, MHD_HTTP_INTERNAL_SERVER_ERROR, err.message);
+  if (rc) return send_error(c, MHD_HTTP_BAD_REQUEST, err.message);
+  return send_json(c, MHD_HTTP_CREATED, job_json(a, id));
+}
+
+/* GET /api/jobs/{id}/result.exr: the merged frame of a done job. */
+static enum MHD_Result get_result(cv_http_api *a, struct MHD_Connection *c, uint64_t id) {
+  cv_farm_job_status st;
+  char msg[200];
+  if (cv_farm_job_status_get(a->farm, id, &st)) {
+    snprintf(msg, sizeof msg, "no job %llu", (unsigned long long)id);
+    return send_error(c, MHD_HTTP_NOT_FOUND, msg);
+  }
+  if (!st.done) {
+    snprintf(msg, sizeof msg, "job %llu is %s: %u of %u spp", (unsigned long long)id,
+             st.cancelled ? "cancelled" : "not done", st.spp_merged, st.spp);
+    return send_error(c, MHD_HTTP_CONFLICT, msg);
+  }
+  char path[4200];
+  snprintf(path, sizeof path, "%s/jobs/%llu.exr", a->state_dir, (unsigned long long)id);
+  struct stat sb;
+  if (stat(path, &sb) != 0) {
+    /* Written once, on the first request after the job is done. */
+    char dir[4200];
+    snprintf(dir, sizeof dir, "%s/jobs", a->state_dir);
+    (void)mkdir(dir, 0700);
+    cv_image img;
+    cv_error err = {0};
+    int rc = cv_image_from_moments(&img, cv_farm_job_frame(a->farm, id), &err);
+    if (!rc) {
+      rc = cv_exr_write(path, &img, &err);
+      cv_image_free(&img);
+    }
+    if (rc) return send_error(c, MHD_HTTP_INTERNAL_SERVER_ERROR, err.message);
+    if (stat(path, &sb) != 0) return send_error(c, MHD_HTTP_INTERNAL_SERVER_ERROR, "no output");
+  }
+  int fd = open(path, O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return send_error(c, MHD_HTTP_INTERNAL_SERVER_ERROR, "cannot open the output");
+  struct MHD_Response *resp = MHD_create_response_from_fd((size_t)sb.st_size, fd);
+  if (!resp) {
+    close(fd);
+    return MHD_NO;
+  }
+  MHD_add_response_header(resp, "Content-Type", "image/x-exr");
+  enum MHD_Result ok = MHD_queue_response(c, MHD_HTTP_OK, resp);
+  MHD_destroy_response(resp);
+  return ok;
+}
+
 /* 1 if the request carries the API token as a Bearer token. */
 static int authorized(const cv_http_api *a, struct MHD_Connection *c) {
   const char *h = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Authorization");
@@ -159,19 +351,37 @@ static enum MHD_Result handle(void *cls, struct MHD_Connection *c, const char *u
   (void)version;
   (void)upload;
   cv_http_api *a = cls;
-  /* The first call only announces the request; bodies are not read yet. */
+  /* The first call only announces the request; the body comes in pieces. */
   if (!*state) {
-    *state = a;
-    return MHD_YES;
+    *state = calloc(1, sizeof(request));
+    return *state ? MHD_YES : MHD_NO;
   }
+  request *r = *state;
   if (*upload_size) {
-    *upload_size = 0; /* no endpoint takes a body yet: drained, then refused */
+    if (!r->too_big && r->len + *upload_size <= MAX_BODY) {
+      char *grown = realloc(r->body, r->len + *upload_size + 1);
+      if (!grown) return MHD_NO;
+      memcpy(grown + r->len, upload, *upload_size);
+      r->body = grown;
+      r->len += *upload_size;
+      r->body[r->len] = '\0';
+    } else {
+      r->too_big = 1; /* drained, then refused */
+    }
+    *upload_size = 0;
     return MHD_YES;
   }
+  if (r->too_big) return send_error(c, MHD_HTTP_CONTENT_TOO_LARGE, "request body over 64 KiB");
   a->requests++;
   int get = strcmp(method, "GET") == 0, post = strcmp(method, "POST") == 0;
   if (strcmp(url, "/api/jobs") == 0) {
-    if (!get) return send_error(c, MHD_HTTP_METHOD_NOT_ALLOWED, "use GET on /api/jobs");
+    if (post) {
+      if (!authorized(a, c))
+        return send_error(c, MHD_HTTP_UNAUTHORIZED,
+                          "writes need 'Authorization: Bearer TOKEN' with the daemon's API token");
+      return post_job(a, c, r);
+    }
+    if (!get) return send_error(c, MHD_HTTP_METHOD_NOT_ALLOWED, "use GET or POST on /api/jobs");
     return get_jobs(a, c);
   }
   if (strcmp(url, "/api/workers") == 0) {
@@ -197,6 +407,10 @@ static enum MHD_Result handle(void *cls, struct MHD_Connection *c, const char *u
       }
       return send_json(c, MHD_HTTP_OK, j);
     }
+    if (strcmp(rest, "/result.exr") == 0) {
+      if (!get) return send_error(c, MHD_HTTP_METHOD_NOT_ALLOWED, "use GET on a result");
+      return get_result(a, c, id);
+    }
     if (strcmp(rest, "/cancel") == 0) {
       if (!post) return send_error(c, MHD_HTTP_METHOD_NOT_ALLOWED, "use POST to cancel a job");
       if (!authorized(a, c))
@@ -217,7 +431,8 @@ static enum MHD_Result handle(void *cls, struct MHD_Connection *c, const char *u
 /* ---- life cycle ---- */
 
 int cv_http_api_new(const char *listen, cv_farm *farm, cv_worker_server *workers,
-                    const cv_auth_key *token, cv_http_api **out, cv_error *err) {
+                    const cv_auth_key *token, const char *state_dir, cv_http_api **out,
+                    cv_error *err) {
   char host[64];
   const char *colon = listen ? strrchr(listen, ':') : NULL;
   if (!colon || (size_t)(colon - listen) >= sizeof host || !colon[1])
@@ -253,9 +468,11 @@ int cv_http_api_new(const char *listen, cv_farm *farm, cv_worker_server *workers
   a->farm = farm;
   a->workers = workers;
   a->token = token;
+  a->state_dir = state_dir;
   a->d = MHD_start_daemon(flags, (uint16_t)port, NULL, NULL, handle, a, MHD_OPTION_SOCK_ADDR,
                           (struct sockaddr *)&ss, MHD_OPTION_CONNECTION_LIMIT, (unsigned)256,
-                          MHD_OPTION_CONNECTION_TIMEOUT, (unsigned)30, MHD_OPTION_END);
+                          MHD_OPTION_CONNECTION_TIMEOUT, (unsigned)30, MHD_OPTION_NOTIFY_COMPLETED,
+                          request_done, NULL, MHD_OPTION_END);
   if (!a->d) {
     free(a);
     return cv_error_set(err, CV_EIO, listen, 0, "cannot serve HTTP there (address in use?)");

@@ -46,8 +46,10 @@ scheduler_dep = declare_dependency(link_with: scheduler_lib, include_directories
 # connections (worker_server.c), and the daemon's command line.
 farm_lib = static_library('cv_farm', 'farm.c', 'worker_server.c', 'http_api.c',
   include_directories: daemon_inc,
-  dependencies: [scheduler_dep, merge_dep, auth_dep, sodium_dep, microhttpd_dep, jansson_dep])
+  dependencies: [scheduler_dep, merge_dep, auth_dep, sodium_dep, microhttpd_dep, jansson_dep,
+    image_dep])
 farm_dep = declare_dependency(link_with: farm_lib, include_directories: daemon_inc,
-  dependencies: [scheduler_dep, merge_dep, auth_dep, sodium_dep, microhttpd_dep, jansson_dep])
+  dependencies: [scheduler_dep, merge_dep, auth_dep, sodium_dep, microhttpd_dep, jansson_dep,
+    image_dep])
 converged_exe = executable('converged', 'converged.c', dependencies: [farm_dep, image_dep],
   install: true)

@@ -79,4 +79,61 @@ request POST /api/jobs/1/cancel 200 -H "Authorization: Bearer $token" |
 for _ in $(seq 100); do kill -0 "$cpid" 2>/dev/null || break; sleep 0.05; done
 wait "$cpid" || fail "the coordinator exited with an error after the cancel"
 grep -q 'job 1 cancelled' "$work/coord.log" || fail "no log of the cancel"
+# --- jobs submitted over HTTP (no --run-job): refused until valid, then run
+# by a worker and fetched; the file equals the --run-job render of the same job.
+"$build/daemon/converged" --state "$work/state2" --workers-listen 127.0.0.1:0 --http 127.0.0.1:0 \
+  2>"$work/coord2.log" &
+cpid=$!
+pids+=("$cpid")
+for _ in $(seq 100); do grep -q 'http port' "$work/coord2.log" && break; sleep 0.05; done
+wport=$(sed -n 's/.*(port \([0-9]*\)).*/\1/p' "$work/coord2.log" | head -1)
+hport=$(sed -n 's/.*(http port \([0-9]*\)).*/\1/p' "$work/coord2.log" | head -1)
+api=http://127.0.0.1:$hport
+token=$(cat "$work/state2/token")
+auth=(-H "Authorization: Bearer $token" -H 'Content-Type: application/json')
+job='{"scene":"cornell-box","spp":32,"width":64,"height":48,"tile":16,"unit_spp":8,"pass_spp":16,"seed":3}'
+request POST /api/jobs 401 --data "$job" >/dev/null
+request POST /api/jobs 400 "${auth[@]}" --data '{"scene":' | grep -q 'not valid JSON' || fail "bad JSON"
+request POST /api/jobs 400 "${auth[@]}" --data '[1,2]' | grep -q 'JSON object' || fail "not an object"
+request POST /api/jobs 400 "${auth[@]}" --data '{"scene":"cornell-box","spp":4,"colour":1}' |
+  grep -q "unknown field 'colour'" || fail "unknown field"
+request POST /api/jobs 400 "${auth[@]}" --data '{"scene":"cornell-box","spp":4,"width":-5}' |
+  grep -q "'width' must be a whole number from 1 to 16384" || fail "negative width"
+request POST /api/jobs 400 "${auth[@]}" --data '{"scene":"cornell-box","spp":99999999999}' |
+  grep -q "'spp' must be" || fail "huge spp"
+request POST /api/jobs 400 "${auth[@]}" --data '{"spp":4}' | grep -q "'scene'" || fail "no scene"
+request POST /api/jobs 400 "${auth[@]}" --data '{"scene":"cornell-box"}' | grep -q "'spp' is required" ||
+  fail "no spp"
+request POST /api/jobs 400 "${auth[@]}" --data '{"scene":"cornell-box","goal":{"metric":"relmse","max":0.01}}' |
+  grep -q 'goals are not served' || fail "goal"
+request POST /api/jobs 404 "${auth[@]}" --data '{"scene":"teapot","spp":4}' |
+  grep -q 'no built-in scene' || fail "unknown built-in"
+request POST /api/jobs 404 "${auth[@]}" --data "{\"scene\":\"$(printf 'ab%.0s' $(seq 32))\",\"spp\":4}" |
+  grep -q 'no scene of that hash' || fail "unknown hash"
+head -c 70000 /dev/zero | tr '\0' ' ' >"$work/big.json"
+request POST /api/jobs 413 "${auth[@]}" --data-binary @"$work/big.json" | grep -q '64 KiB' || fail "oversized body"
+request GET /api/jobs 200 | grep -q '"jobs":\[\]' || fail "a refused job was stored"
+request POST /api/jobs 201 "${auth[@]}" --data "$job" | grep -q '"id":1' || fail "submit"
+request GET /api/jobs/1/result.exr 409 | grep -q 'not done' || fail "result before done"
+"$build/worker/converge-worker" --coordinator "127.0.0.1:$wport" --secret-file \
+  "$work/state2/worker-secret" --threads 1 --cache "$work/cache2" --name w2 2>"$work/worker2.log" &
+pids+=("$!")
+for _ in $(seq 400); do
+  request GET /api/jobs/1 200 | grep -q '"state":"done"' && break
+  sleep 0.05
+done
+request GET /api/jobs/1 200 | grep -q '"state":"done"' || fail "the submitted job did not finish"
+curl -s -f -o "$work/fetched.exr" "$api/api/jobs/1/result.exr" || fail "fetch"
+"$build/daemon/converged" --state "$work/state3" --workers-listen 127.0.0.1:0 --run-job cornell-box \
+  --spp 32 --width 64 --height 48 --tile 16 --unit-spp 8 --pass-spp 16 --seed 3 \
+  -o "$work/direct.exr" 2>"$work/coord3.log" &
+c3=$!
+pids+=("$c3")
+for _ in $(seq 100); do grep -q '(port' "$work/coord3.log" && break; sleep 0.05; done
+p3=$(sed -n 's/.*(port \([0-9]*\)).*/\1/p' "$work/coord3.log" | head -1)
+"$build/worker/converge-worker" --coordinator "127.0.0.1:$p3" --secret-file \
+  "$work/state3/worker-secret" --threads 1 --cache "$work/cache3" --once 2>/dev/null &
+pids+=("$!")
+wait "$c3" || fail "the --run-job render failed"
+cmp "$work/fetched.exr" "$work/direct.exr" || fail "the fetched EXR differs from the --run-job one"
 echo "test_http: all passed"
