@@ -17,6 +17,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #define MAX_LIST 4096
 #define MAX_BODY 65536 /* bytes of a request body (a job spec) */
@@ -27,6 +28,7 @@ struct cv_http_api {
   cv_worker_server *workers;
   const cv_auth_key *token;
   const char *state_dir;
+  long started; /* names this process's outputs: job ids start again at 1 */
   uint16_t port;
   uint64_t requests;
 };
@@ -294,7 +296,11 @@ static enum MHD_Result get_result(cv_http_api *a, struct MHD_Connection *c, uint
     return send_error(c, MHD_HTTP_CONFLICT, msg);
   }
   char path[4200];
-  snprintf(path, sizeof path, "%s/jobs/%llu.exr", a->state_dir, (unsigned long long)id);
+  /* HTTP jobs are not persisted yet, so ids restart with the daemon: the
+   * file name carries this process's start so a new job 1 never serves an
+   * old job 1's file. */
+  snprintf(path, sizeof path, "%s/jobs/http-%ld-%ld-%llu.exr", a->state_dir, a->started,
+           (long)getpid(), (unsigned long long)id);
   struct stat sb;
   if (stat(path, &sb) != 0) {
     /* Written once, on the first request after the job is done. */
@@ -469,6 +475,7 @@ int cv_http_api_new(const char *listen, cv_farm *farm, cv_worker_server *workers
   a->workers = workers;
   a->token = token;
   a->state_dir = state_dir;
+  a->started = (long)time(NULL);
   a->d = MHD_start_daemon(flags, (uint16_t)port, NULL, NULL, handle, a, MHD_OPTION_SOCK_ADDR,
                           (struct sockaddr *)&ss, MHD_OPTION_CONNECTION_LIMIT, (unsigned)256,
                           MHD_OPTION_CONNECTION_TIMEOUT, (unsigned)30, MHD_OPTION_NOTIFY_COMPLETED,
