@@ -25,6 +25,7 @@
 #include "monotonic.h"
 
 #define HANDSHAKE_MS 10000
+#define CLOSING_MS 5000 /* a peer that does not take its last frames is cut off */
 #define WRITE_HIGH_WATER (4u << 20) /* stop streaming a scene above this */
 
 typedef enum { AWAIT_HELLO, AWAIT_AUTH, READY, CLOSING } conn_state;
@@ -41,7 +42,7 @@ typedef struct conn {
   uint16_t cores;
   unsigned char client_nonce[CV_WIRE_NONCE_BYTES], server_nonce[CV_WIRE_NONCE_BYTES];
   uint32_t wants; /* units asked for and not yet given */
-  uint64_t last_heard_ms, opened_ms, welcomed_ms;
+  uint64_t last_heard_ms, opened_ms, welcomed_ms, closing_ms;
   /* A scene being streamed. */
   FILE *scene;
   unsigned char scene_hash[CV_WIRE_HASH_BYTES];
@@ -510,7 +511,8 @@ int cv_worker_server_poll(cv_worker_server *s, int timeout_ms) {
       }
       if (c->out_at < c->out.len) on_writable(c);
     }
-    if (c->state == CLOSING && c->out_at >= c->out.len) {
+    if (c->state == CLOSING && !c->closing_ms) c->closing_ms = now;
+    if (c->state == CLOSING && (c->out_at >= c->out.len || now - c->closing_ms > CLOSING_MS)) {
       close_conn(s, i);
       continue;
     }
