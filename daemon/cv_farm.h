@@ -112,9 +112,13 @@ int cv_farm_job_status_get(const cv_farm *f, uint64_t job_id, cv_farm_job_status
 size_t cv_farm_job_ids(const cv_farm *f, uint64_t *ids, size_t max);
 
 /* Cancels a job that is not done: its units are no longer handed out and
- * late results are dropped. Returns 0, CV_ENOTFOUND, or CV_EINVAL (done or
+ * late results are dropped. The units that were leased come back in
+ * leased[0..max) (their holders are to be sent UNIT_CANCEL); *count says
+ * how many there were. Returns 0, CV_ENOTFOUND, or CV_EINVAL (done or
  * cancelled already, with err). */
-int cv_farm_cancel_job(cv_farm *f, uint64_t job_id, cv_error *err);
+typedef struct cv_unit cv_unit;
+int cv_farm_cancel_job(cv_farm *f, uint64_t job_id, cv_unit *leased, size_t max, size_t *count,
+                       cv_error *err);
 
 /* The job's merged frame (borrowed; changes as results merge). */
 const cv_moments *cv_farm_job_frame(const cv_farm *f, uint64_t job_id);

@@ -44,6 +44,7 @@ typedef struct cv_unit {
   uint32_t pass;
   uint32_t x0, y0, tile_w, tile_h;
   uint32_t spp_begin, spp_end;
+  uint64_t holder; /* the worker holding its lease when the unit was read, 0 if none */
 } cv_unit;
 
 typedef enum {

@@ -10,6 +10,7 @@
 #include "cv_auth.h"
 #include "cv_error.h"
 #include "cv_farm.h"
+#include "cv_scheduler.h"
 
 #include <stddef.h>
 #include <stdint.h>
@@ -59,6 +60,10 @@ typedef struct cv_worker_info {
 
 /* The authenticated workers, up to max; returns how many there are. */
 size_t cv_worker_server_list(const cv_worker_server *s, cv_worker_info *out, size_t max);
+
+/* Sends UNIT_CANCEL for each unit to the worker holding it (cv_unit.holder),
+ * if that worker is still connected. */
+void cv_worker_server_cancel_units(cv_worker_server *s, const cv_unit *units, size_t count);
 
 /* Open connections (authenticated or not). */
 size_t cv_worker_server_connections(const cv_worker_server *s);

@@ -371,14 +371,16 @@ size_t cv_farm_job_ids(const cv_farm *f, uint64_t *ids, size_t max) {
   return f->num_jobs;
 }
 
-int cv_farm_cancel_job(cv_farm *f, uint64_t job_id, cv_error *err) {
+int cv_farm_cancel_job(cv_farm *f, uint64_t job_id, cv_unit *leased, size_t max, size_t *count,
+                       cv_error *err) {
+  *count = 0;
   job *j = find_job(f, job_id);
   if (!j)
     return cv_error_set(err, CV_ENOTFOUND, "job", 0, "no job %llu", (unsigned long long)job_id);
   if (j->done || j->cancelled)
     return cv_error_set(err, CV_EINVAL, "job", 0, "job %llu is %s already",
                         (unsigned long long)job_id, j->done ? "done" : "cancelled");
-  (void)cv_scheduler_cancel_job(f->sched, job_id, NULL, 0);
+  *count = cv_scheduler_cancel_job(f->sched, job_id, leased, max);
   j->cancelled = 1;
   return CV_OK;
 }

@@ -423,7 +423,13 @@ static enum MHD_Result handle(void *cls, struct MHD_Connection *c, const char *u
         return send_error(c, MHD_HTTP_UNAUTHORIZED,
                           "writes need 'Authorization: Bearer TOKEN' with the daemon's API token");
       cv_error err = {0};
-      int rc = cv_farm_cancel_job(a->farm, id, &err);
+      static cv_unit leased[MAX_LIST];
+      size_t count = 0;
+      int rc = cv_farm_cancel_job(a->farm, id, leased, MAX_LIST, &count, &err);
+      /* Their workers can stop now (beyond MAX_LIST, their results are
+       * dropped when they come). */
+      if (!rc)
+        cv_worker_server_cancel_units(a->workers, leased, count < MAX_LIST ? count : MAX_LIST);
       if (rc == CV_ENOTFOUND) return send_error(c, MHD_HTTP_NOT_FOUND, err.message);
       if (rc) return send_error(c, MHD_HTTP_CONFLICT, err.message);
       return send_json(c, MHD_HTTP_OK, job_json(a, id));

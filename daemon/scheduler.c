@@ -163,6 +163,7 @@ static void fill_unit(const job *j, uint32_t idx, cv_unit *out) {
   out->tile_h = j->height - out->y0 < j->tile ? j->height - out->y0 : j->tile;
   out->spp_begin = j->spp_begin + r * j->spu;
   out->spp_end = j->spp_end - out->spp_begin < j->spu ? j->spp_end : out->spp_begin + j->spu;
+  out->holder = j->units[idx].state == UNIT_LEASED ? j->units[idx].holder : 0;
 }
 
 /* ---- the lease heap ---- */

@@ -25,7 +25,7 @@
 #include "monotonic.h"
 
 #define HANDSHAKE_MS 10000
-#define CLOSING_MS 5000 /* a peer that does not take its last frames is cut off */
+#define CLOSING_MS 5000             /* a peer that does not take its last frames is cut off */
 #define WRITE_HIGH_WATER (4u << 20) /* stop streaming a scene above this */
 
 typedef enum { AWAIT_HELLO, AWAIT_AUTH, READY, CLOSING } conn_state;
@@ -519,6 +519,19 @@ int cv_worker_server_poll(cv_worker_server *s, int timeout_ms) {
     i++;
   }
   return CV_OK;
+}
+
+void cv_worker_server_cancel_units(cv_worker_server *s, const cv_unit *units, size_t count) {
+  cv_wire_msg m;
+  for (size_t k = 0; k < count; k++)
+    for (size_t i = 0; i < s->num_conns; i++) {
+      conn *c = &s->conns[i];
+      if (c->state != READY || c->worker_id != units[k].holder) continue;
+      memset(&m, 0, sizeof m);
+      m.type = CV_MSG_UNIT_CANCEL;
+      m.u.cancel_unit_id = units[k].unit_id;
+      send_msg(c, &m);
+    }
 }
 
 void cv_worker_server_say_bye(cv_worker_server *s) {

@@ -8,6 +8,7 @@
  * the same server goes on being served (asserted after every case). */
 #include "cv_auth.h"
 #include "cv_farm.h"
+#include "cv_scheduler.h"
 #include "cv_test.h"
 #include "cv_wire.h"
 #include "cv_worker_server.h"
@@ -315,8 +316,44 @@ int main(void) {
   test_session();
   test_bad_inputs();
 
-  cv_worker_server_say_bye(server);
+  /* Cancelling the job tells the worker holding its units to drop them. */
   static cv_wire_msg m;
+  {
+    static cv_unit leased[64];
+    size_t count = 0;
+    good_worker_still_served(); /* it holds a fresh unit */
+    ASSERT_OK(cv_farm_cancel_job(farm, job, leased, 64, &count, NULL));
+    ASSERT_TRUE(count >= 1);
+    int held_by_good = 0;
+    for (size_t i = 0; i < count && i < 64; i++) held_by_good |= leased[i].holder != 0;
+    ASSERT_TRUE(held_by_good);
+    size_t held = 0;
+    for (size_t i = 0; i < count && i < 64; i++) held += leased[i].holder == 1;
+    cv_worker_server_cancel_units(server, leased, count < 64 ? count : 64);
+    /* One UNIT_CANCEL per unit it held, possibly several in one read. */
+    size_t cancels = 0;
+    cv_wire_reader_next(&good_reader);
+    for (int spins = 0; spins < 200 && cancels < held; spins++) {
+      pump(1);
+      unsigned char buf[4096];
+      struct pollfd p = {good_fd, POLLIN, 0};
+      if (poll(&p, 1, 5) <= 0) continue;
+      ssize_t got = recv(good_fd, buf, sizeof buf, 0);
+      ASSERT_TRUE(got > 0);
+      for (size_t at = 0, used; at < (size_t)got; at += used) {
+        int rc = cv_wire_reader_push(&good_reader, buf + at, (size_t)got - at, &used, NULL);
+        ASSERT_TRUE(rc >= 0);
+        if (rc == 1) {
+          ASSERT_EQ(good_reader.header.type, (uint32_t)CV_MSG_UNIT_CANCEL);
+          cancels++;
+          cv_wire_reader_next(&good_reader);
+        }
+      }
+    }
+    ASSERT_TRUE(held >= 1);
+    ASSERT_EQ(cancels, held);
+  }
+  cv_worker_server_say_bye(server);
   ASSERT_EQ(recv_msg(good_fd, &good_reader, &m), (uint32_t)CV_MSG_BYE);
   close(good_fd);
   cv_wire_reader_free(&good_reader);
