@@ -136,4 +136,29 @@ p3=$(sed -n 's/.*(port \([0-9]*\)).*/\1/p' "$work/coord3.log" | head -1)
 pids+=("$!")
 wait "$c3" || fail "the --run-job render failed"
 cmp "$work/fetched.exr" "$work/direct.exr" || fail "the fetched EXR differs from the --run-job one"
+
+# --- the converge client: submit, status, wait, fetch, cancel ---
+cli=$build/cli/converge
+export CONVERGE_SERVER=$api
+"$cli" submit --spp 16 2>"$work/cli.err" && fail "submit without a token succeeded"
+grep -q 'needs the API token' "$work/cli.err" || fail "submit without a token: no reason given"
+"$cli" --token-file "$work/state2/token" submit teapot --spp 4 2>"$work/cli.err" &&
+  fail "a job of an unknown scene was submitted"
+grep -q 'HTTP 404: no built-in scene' "$work/cli.err" || fail "unknown scene: no reason given"
+set +e
+"$cli" --token-file "$work/state2/token" submit --spp 0 2>/dev/null
+[ $? -eq 2 ] || fail "submit --spp 0 is not a usage error"
+set -e
+id=$(CONVERGE_TOKEN_FILE="$work/state2/token" "$cli" submit cornell-box --spp 32 --width 64 \
+  --height 48 --seed 3)
+[ "$id" = 2 ] || fail "submit printed '$id', expected 2"
+"$cli" wait "$id" >"$work/wait.out" 2>/dev/null || fail "wait"
+grep -q "job 2: done, 32 of 32 spp" "$work/wait.out" || fail "wait: $(cat "$work/wait.out")"
+"$cli" status | grep -c '^job ' | grep -q '^2$' || fail "status lists both jobs"
+"$cli" fetch "$id" -o "$work/cli.exr" 2>/dev/null || fail "fetch"
+command -v exrheader >/dev/null && { exrheader "$work/cli.exr" >/dev/null || fail "exrheader"; }
+"$cli" status 99 2>"$work/cli.err" && fail "status of an unknown job succeeded"
+grep -q 'HTTP 404: no job 99' "$work/cli.err" || fail "status 99: no reason given"
+"$cli" --token-file "$work/state2/token" cancel "$id" 2>"$work/cli.err" && fail "cancelled a done job"
+grep -q 'HTTP 409' "$work/cli.err" || fail "cancel of a done job: no reason given"
 echo "test_http: all passed"
