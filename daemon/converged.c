@@ -128,15 +128,8 @@ int main(int argc, char **argv) {
   const char *state = NULL, *listen_addr = "127.0.0.1:8471", *secret_file = NULL;
   const char *token_file = NULL, *run_scene = NULL, *out_path = NULL, *http_addr = NULL;
   long long heartbeat = 1000, lease = 10000;
-  cv_farm_job_spec spec = {0};
-  spec.width = 256;
-  spec.height = 256;
-  spec.seed = 1;
-  spec.max_depth = 8;
-  spec.rr_start_depth = 3;
-  spec.tile = 32;
-  spec.unit_spp = 16;
-  spec.pass_spp = 64;
+  cv_farm_job_spec spec;
+  cv_farm_job_spec_default(&spec);
   enum {
     O_STATE = 256,
     O_LISTEN,

@@ -56,6 +56,11 @@ typedef struct cv_farm_job_spec {
   int priority;
 } cv_farm_job_spec;
 
+/* The defaults of a job (one place for the command line and the HTTP API):
+ * 256x256, seed 1, depth 8, roulette from 3, tiles 32, units of 16 spp,
+ * passes of 64, priority 0; no scene and no sample count. */
+void cv_farm_job_spec_default(cv_farm_job_spec *spec);
+
 /* Adds a job and starts its first pass; *job_id is its id (from 1).
  * Returns 0 or CV_EINVAL/CV_ENOTFOUND/CV_ENOMEM with err. */
 int cv_farm_add_job(cv_farm *f, const cv_farm_job_spec *spec, uint64_t *job_id, cv_error *err);

@@ -173,6 +173,18 @@ static int start_pass(cv_farm *f, job *j, cv_error *err) {
   return CV_OK;
 }
 
+void cv_farm_job_spec_default(cv_farm_job_spec *spec) {
+  memset(spec, 0, sizeof *spec);
+  spec->width = 256;
+  spec->height = 256;
+  spec->seed = 1;
+  spec->max_depth = 8;
+  spec->rr_start_depth = 3;
+  spec->tile = 32;
+  spec->unit_spp = 16;
+  spec->pass_spp = 64;
+}
+
 /* Adds a job whose frame so far is `merged` (taken; NULL: a new one) and
  * starts its next pass. */
 static int add_job(cv_farm *f, const cv_farm_job_spec *spec, cv_merge *merged, uint64_t *job_id,

@@ -225,26 +225,28 @@ static enum MHD_Result post_job(cv_http_api *a, struct MHD_Connection *c, const 
     bad = 1;
   }
   long long spp = 0, w, h, seed, depth, prio, tile, unit, pass;
+  cv_farm_job_spec d;
+  cv_farm_job_spec_default(&d);
   if (!bad && !json_object_get(o, "spp")) {
     snprintf(msg, sizeof msg, "'spp' is required");
     bad = 1;
   }
   if (!bad)
     bad = int_field(o, "spp", 1, CV_WIRE_MAX_SPP, 0, &spp, msg, sizeof msg) ||
-          int_field(o, "width", 1, CV_WIRE_MAX_IMAGE_SIDE, 256, &w, msg, sizeof msg) ||
-          int_field(o, "height", 1, CV_WIRE_MAX_IMAGE_SIDE, 256, &h, msg, sizeof msg) ||
-          int_field(o, "seed", 0, 0x7FFFFFFF, 1, &seed, msg, sizeof msg) ||
-          int_field(o, "max_depth", 1, 1024, 8, &depth, msg, sizeof msg) ||
-          int_field(o, "priority", -100, 100, 0, &prio, msg, sizeof msg) ||
-          int_field(o, "tile", 8, 256, 32, &tile, msg, sizeof msg) ||
-          int_field(o, "unit_spp", 1, 4096, 16, &unit, msg, sizeof msg) ||
-          int_field(o, "pass_spp", 1, CV_WIRE_MAX_SPP, 64, &pass, msg, sizeof msg);
+          int_field(o, "width", 1, CV_WIRE_MAX_IMAGE_SIDE, d.width, &w, msg, sizeof msg) ||
+          int_field(o, "height", 1, CV_WIRE_MAX_IMAGE_SIDE, d.height, &h, msg, sizeof msg) ||
+          int_field(o, "seed", 0, 0x7FFFFFFF, (long long)d.seed, &seed, msg, sizeof msg) ||
+          int_field(o, "max_depth", 1, 1024, d.max_depth, &depth, msg, sizeof msg) ||
+          int_field(o, "priority", -100, 100, d.priority, &prio, msg, sizeof msg) ||
+          int_field(o, "tile", 8, 256, d.tile, &tile, msg, sizeof msg) ||
+          int_field(o, "unit_spp", 1, 4096, d.unit_spp, &unit, msg, sizeof msg) ||
+          int_field(o, "pass_spp", 1, CV_WIRE_MAX_SPP, d.pass_spp, &pass, msg, sizeof msg);
   if (bad) {
     done = send_error(c, MHD_HTTP_BAD_REQUEST, msg);
     json_decref(o);
     return done;
   }
-  cv_farm_job_spec spec = {0};
+  cv_farm_job_spec spec = d;
   cv_error err = {0};
   const char *name = json_string_value(scene);
   int rc;
@@ -266,7 +268,6 @@ static enum MHD_Result post_job(cv_http_api *a, struct MHD_Connection *c, const 
     spec.height = (uint32_t)h;
     spec.seed = (uint64_t)seed;
     spec.max_depth = (uint16_t)depth;
-    spec.rr_start_depth = 3;
     spec.spp = (uint32_t)spp;
     spec.pass_spp = (uint32_t)pass;
     spec.tile = (uint32_t)tile;
