@@ -1,11 +1,15 @@
-/* bench_ingest.c: how many unit results the coordinator takes in per second.
- * The real worker server (daemon/cv_worker_server.h) and farm run on the
- * main thread, exactly as in converged; N simulated workers (threads with
- * their own TCP connections on loopback) authenticate with the real
- * handshake, ask for units, and answer each at once with a valid result of
- * the unit's size (moments of the right counts: the merge does all its
- * work). Prints units/s, MB/s of result frames merged, and the time per
- * unit on the coordinator's thread, for each N.
+/* bench_ingest.c: how many unit results the coordinator takes in per second,
+ * and how fast its HTTP API answers meanwhile. The real worker server
+ * (daemon/cv_worker_server.h), jobs, store and HTTP API run on the main
+ * thread, exactly as in converged; N simulated workers (threads with their
+ * own TCP connections on loopback) authenticate with the real handshake,
+ * ask for units, and answer each at once with a valid result of the unit's
+ * size (moments of the right counts: the merge does all its work), while a
+ * client thread asks GET /api/jobs/1 over and over (a new connection each,
+ * as a dashboard or `converge wait` would). Prints units/s, MB/s of result
+ * frames merged, the time per unit on the coordinator's thread, and the
+ * p50/p99/max latency of those GETs, for each N. The job ends with its
+ * denoise and estimate (on the analysis thread), not timed as ingest.
  *
  *   build/bench/bench_ingest [N ...]       (default: 1 10 100)
  *
@@ -13,6 +17,9 @@
  * so 100 workers send ~100 units/s -- with 64x64 tiles, 36 MB/s of frames. */
 #include "cv_auth.h"
 #include "cv_farm.h"
+#include "cv_http_api.h"
+#include "cv_jobs.h"
+#include "cv_store.h"
 #include "cv_wire.h"
 #include "cv_worker_server.h"
 
@@ -31,8 +38,8 @@
 #define UNIT_SPP 4
 
 static cv_auth_key secret;
-static uint16_t port;
-static volatile int stop;
+static uint16_t port, http_port;
+static volatile int stop, http_stop;
 
 static double now(void) {
   struct timespec ts;
@@ -162,26 +169,84 @@ done:
   return NULL;
 }
 
+typedef struct latencies {
+  double *ms;
+  size_t count, cap;
+  size_t failed;
+} latencies;
+
+/* One GET /api/jobs/1 on a new connection: its latency in ms, or -1. */
+static double get_job(void) {
+  double t0 = now();
+  int fd = socket(AF_INET, SOCK_STREAM, 0);
+  struct sockaddr_in a = {.sin_family = AF_INET, .sin_port = htons(http_port)};
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  if (fd < 0 || connect(fd, (struct sockaddr *)&a, sizeof a) != 0) {
+    if (fd >= 0) close(fd);
+    return -1.0;
+  }
+  static const char req[] = "GET /api/jobs/1 HTTP/1.1\r\nHost: bench\r\nConnection: close\r\n\r\n";
+  char buf[8192];
+  size_t got = 0;
+  int ok = send_all(fd, (const unsigned char *)req, sizeof req - 1) == 0;
+  ssize_t k;
+  while (ok && (k = recv(fd, buf + (got < 64 ? got : 64), sizeof buf - 65, 0)) > 0)
+    got += (size_t)k;
+  close(fd);
+  /* Only the status line is checked: "HTTP/1.1 200". */
+  return ok && got >= 12 && memcmp(buf + 9, "200", 3) == 0 ? 1e3 * (now() - t0) : -1.0;
+}
+
+static void *http_thread(void *arg) {
+  latencies *l = arg;
+  while (!http_stop) {
+    double ms = get_job();
+    if (ms < 0) {
+      l->failed++;
+      continue;
+    }
+    if (l->count == l->cap) {
+      size_t cap = l->cap ? 2 * l->cap : 1024;
+      double *grown = realloc(l->ms, cap * sizeof *grown);
+      if (!grown) break;
+      l->ms = grown;
+      l->cap = cap;
+    }
+    l->ms[l->count++] = ms;
+  }
+  return NULL;
+}
+
+static int by_value(const void *a, const void *b) {
+  double x = *(const double *)a, y = *(const double *)b;
+  return x < y ? -1 : x > y;
+}
+
+static double quantile(const latencies *l, double q) {
+  if (!l->count) return 0.0;
+  size_t i = (size_t)(q * (double)(l->count - 1) + 0.5);
+  return l->ms[i];
+}
+
 static int run(int workers) {
   cv_farm *farm;
   cv_error err = {0};
   if (cv_farm_new(60000, &farm, &err)) return 1;
-  char path[] = "/tmp/bench-ingest-XXXXXX";
-  int fd = mkstemp(path);
-  if (fd < 0 || write(fd, "cornell-box", 11) != 11) return 1;
-  close(fd);
-  cv_farm_job_spec spec = {0};
-  if (cv_farm_add_scene(farm, path, "cornell-box.builtin", spec.scene_hash, &err)) return 1;
-  spec.width = 1920;
-  spec.height = 1088; /* whole 64-pixel tiles: every result uses the full buffer */
-  spec.max_depth = 8;
-  spec.rr_start_depth = 3;
-  spec.spp = 64;
-  spec.pass_spp = 64;
-  spec.tile = TILE;
-  spec.unit_spp = UNIT_SPP;
+  char dir[] = "/tmp/bench-ingest-XXXXXX", db[256];
+  if (!mkdtemp(dir)) return 1;
+  snprintf(db, sizeof db, "%s/converge.db", dir);
+  cv_store *store;
+  cv_jobs *jobs;
+  if (cv_store_open(db, &store, &err)) return 1;
+  cv_jobs_config jcfg = {dir, farm, store, NULL, 1};
+  if (cv_jobs_new(&jcfg, &jobs, &err)) return 1;
+  const char *text =
+      "{\"scene\":\"cornell-box\",\"spp\":64,\"pass_spp\":64,\"width\":1920,"
+      "\"height\":1088,\"tile\":64,\"unit_spp\":4}"; /* whole tiles: full-size results */
+  cv_job_spec spec;
   uint64_t job;
-  if (cv_farm_add_job(farm, &spec, &job, &err)) {
+  if (cv_job_spec_parse(text, strlen(text), &spec, &err) ||
+      cv_jobs_submit(jobs, &spec, &job, &err)) {
     fprintf(stderr, "%s\n", err.message);
     return 1;
   }
@@ -192,36 +257,66 @@ static int run(int workers) {
     return 1;
   }
   port = cv_worker_server_port(server);
-  stop = 0;
+  cv_auth_key token = secret;
+  cv_http_api *api;
+  cv_http_api_config hcfg = {"127.0.0.1:0", jobs, farm, server, store, &token, dir, 0};
+  if (cv_http_api_new(&hcfg, &api, &err)) {
+    fprintf(stderr, "%s\n", err.message);
+    return 1;
+  }
+  http_port = cv_http_api_port(api);
+  stop = http_stop = 0;
+  latencies lat = {0};
+  pthread_t poller;
+  pthread_create(&poller, NULL, http_thread, &lat);
   pthread_t *threads = calloc((size_t)workers, sizeof *threads);
   for (int i = 0; i < workers; i++) pthread_create(&threads[i], NULL, worker_thread, NULL);
   double t0 = now(), busy = 0.0;
   cv_farm_job_status st = {0};
+  /* The daemon's loop: workers, HTTP, jobs. */
   while (now() - t0 < 120.0) {
     double a = now();
     cv_worker_server_poll(server, 10);
+    cv_http_api_run(api);
+    cv_jobs_poll(jobs, (uint64_t)(now() * 1000.0));
     busy += now() - a;
     cv_farm_job_status_get(farm, job, &st);
     if (st.done) break;
   }
   double seconds = now() - t0;
+  http_stop = 1;
+  /* The poller's last request needs the loop to be answered. */
+  for (int i = 0; i < 100 && pthread_tryjoin_np(poller, NULL) != 0; i++) {
+    cv_worker_server_poll(server, 5);
+    cv_http_api_run(api);
+  }
   stop = 1;
   cv_worker_server_say_bye(server);
   for (int i = 0; i < 50 && cv_worker_server_connections(server); i++)
     cv_worker_server_poll(server, 10);
+  cv_http_api_free(api);
   cv_worker_server_free(server);
   for (int i = 0; i < workers; i++) pthread_join(threads[i], NULL);
   free(threads);
+  cv_jobs_free(jobs);
+  cv_store_close(store);
+  qsort(lat.ms, lat.count, sizeof *lat.ms, by_value);
   double bytes =
       (double)st.units_merged * (16.0 + 36.0 + (double)TILE * TILE * CV_WIRE_PIXEL_BYTES);
   printf(
       "%4d simulated workers: %6llu units merged in %6.2f s: %7.0f units/s, %7.1f MB/s of "
-      "result frames; coordinator thread %.0f us/unit (its poll time, incl. waiting)%s\n",
+      "result frames; coordinator thread %.0f us/unit (its poll time, incl. waiting)%s\n"
+      "     GET /api/jobs/1 meanwhile: %zu answered (%zu failed), latency p50 %.2f ms, p99 %.2f "
+      "ms, max %.2f ms\n",
       workers, (unsigned long long)st.units_merged, seconds, (double)st.units_merged / seconds,
       bytes / seconds / 1e6, 1e6 * busy / (double)st.units_merged,
-      st.done ? "" : " -- did NOT finish");
+      st.done ? "" : " -- did NOT finish", lat.count, lat.failed, quantile(&lat, 0.5),
+      quantile(&lat, 0.99), lat.count ? lat.ms[lat.count - 1] : 0.0);
+  free(lat.ms);
   cv_farm_free(farm);
-  unlink(path);
+  char cmd[300];
+  snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+  if (system(cmd) != 0) fprintf(stderr, "could not remove %s\n", dir);
   return st.done ? 0 : 1;
 }
 

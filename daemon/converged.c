@@ -1,31 +1,33 @@
-/* converged.c: the coordinator daemon's command line. This stage serves
- * worker connections (cv_worker_server.h) for jobs of the farm (cv_farm.h);
- * the HTTP API, sqlite and the goal-driven pass loop come next. Until then
- * `--run-job` gives the daemon one job from the command line, runs it on
- * whatever workers connect, writes the merged frame as an EXR and exits:
- * what the farm tests drive.
+/* converged.c: the coordinator daemon's command line and its event loop:
+ * worker connections (cv_worker_server.h), the HTTP API (cv_http_api.h)
+ * and the jobs (cv_jobs.h) on one thread, the jobs' analyses on another.
+ * State (sqlite store, checkpoints, outputs, scenes) lives under --state,
+ * so a restarted daemon resumes every unfinished job.
  *
- *   converged --state DIR [--workers-listen HOST:PORT] [--http HOST:PORT] [--secret-file F]
- *             [--token-file F] [--heartbeat-ms N] [--lease-ms N]
- *             [--run-job SCENE --spp N -o OUT.exr [--width W] [--height H]
- *              [--seed S] [--max-depth D] [--tile T] [--unit-spp U]
- *              [--pass-spp P]] */
+ *   converged --state DIR [--http HOST:PORT] [--workers-listen HOST:PORT] [--config FILE]
+ *             [--secret-file F] [--token-file F] [--heartbeat-ms N] [--lease-ms N]
+ *             [--run-job SCENE (--spp N | --goal G) -o OUT.exr [job settings]]
+ *
+ * `--run-job` is the batch form the farm tests drive: one job from the
+ * command line (resumed if the same job was interrupted), run on whatever
+ * workers connect, its result copied to OUT.exr, then exit. */
 #include "cv_auth.h"
+#include "cv_daemon_config.h"
 #include "cv_farm.h"
 #include "cv_http_api.h"
-#include "cv_image.h"
-#include "cv_merge.h"
+#include "cv_jobs.h"
+#include "cv_store.h"
 #include "cv_worker_server.h"
 
 #include <errno.h>
-#include <sodium.h>
+#include <fcntl.h>
 #include <getopt.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
-#include <time.h>
+#include <unistd.h>
 
 #include "monotonic.h"
 
@@ -37,19 +39,17 @@ static void on_signal(int sig) {
 
 static void usage(FILE *to) {
   fprintf(to,
-          "usage: converged --state DIR [--workers-listen HOST:PORT] [--http HOST:PORT]\n"
-          "                 [--secret-file FILE]\n"
-          "                 [--token-file FILE] [--heartbeat-ms N] [--lease-ms N]\n"
-          "                 [--run-job SCENE --spp N -o OUT.exr [--width W] [--height H]\n"
-          "                  [--seed S] [--max-depth D] [--tile T] [--unit-spp U] "
-          "[--pass-spp P]]\n");
-}
-
-static int die(const char *fmt, const char *arg) {
-  fprintf(stderr, "converged: ");
-  fprintf(stderr, fmt, arg);
-  fputc('\n', stderr);
-  return 1;
+          "usage: converged --state DIR [--http HOST:PORT] [--workers-listen HOST:PORT]\n"
+          "                 [--config FILE] [--secret-file FILE] [--token-file FILE]\n"
+          "                 [--heartbeat-ms N] [--lease-ms N] [--max-workers N]\n"
+          "                 [--max-upload-bytes N] [--denoiser NAME] [--analysis-threads N]\n"
+          "       converged --state DIR --run-job SCENE (--spp N | --goal GOAL) -o OUT.exr\n"
+          "                 [--width W] [--height H] [--seed S] [--max-depth D] [--tile T]\n"
+          "                 [--unit-spp U] [--pass-spp P] [--max-seconds S] [--http HOST:PORT]\n"
+          "                 [the daemon options]\n"
+          "\n"
+          "Defaults: HTTP on 127.0.0.1:8470 (none with --run-job unless --http is given),\n"
+          "workers on 127.0.0.1:8471. Flags override the config file (CONFIG.md).\n");
 }
 
 /* A whole number in [lo, hi] from text, or -1 with a message. */
@@ -65,90 +65,93 @@ static long long number(const char *flag, const char *text, long long lo, long l
   return v;
 }
 
-static int make_dir(const char *path) { return mkdir(path, 0700) == 0 || errno == EEXIST ? 0 : -1; }
-
-/* Registers the job's scene: a file as itself, else a built-in name. */
-static int register_scene(cv_farm *farm, const char *state, const char *scene,
-                          unsigned char hash[CV_WIRE_HASH_BYTES], cv_error *err) {
-  struct stat st;
-  if (stat(scene, &st) == 0) {
-    const char *base = strrchr(scene, '/');
-    return cv_farm_add_scene(farm, scene, base ? base + 1 : scene, hash, err);
+static int copy_string(char *dst, size_t size, const char *flag, const char *value) {
+  if (strlen(value) >= size) {
+    fprintf(stderr, "converged: %s: too long\n", flag);
+    return -1;
   }
-  if (strchr(scene, '/') || strchr(scene, '.'))
-    return cv_error_set(err, CV_ENOTFOUND, scene, 0, "no such scene file");
-  char dir[4096];
-  if (snprintf(dir, sizeof dir, "%s/scenes", state) >= (int)sizeof dir)
-    return cv_error_set(err, CV_EINVAL, state, 0, "state folder path too long");
-  if (make_dir(dir)) return cv_error_set(err, CV_EIO, dir, 0, "cannot create: %s", strerror(errno));
-  return cv_farm_add_builtin_scene(farm, dir, scene, hash, err);
+  snprintf(dst, size, "%s", value);
+  return 0;
 }
 
-/* Where a --run-job job keeps its checkpoint: named by a hash of the scene
- * and every setting, so a restart with the same command resumes it and a
- * different job never reads it. */
-static void checkpoint_path(const char *state, const cv_farm_job_spec *spec, char *out,
-                            size_t size) {
-  char text[512];
-  int n = snprintf(text, sizeof text,
-                   "%ux%u seed %llu depth %u rr %u strategy %u spp %u pass %u "
-                   "tile %u unit %u",
-                   spec->width, spec->height, (unsigned long long)spec->seed, spec->max_depth,
-                   spec->rr_start_depth, spec->strategy, spec->spp, spec->pass_spp, spec->tile,
-                   spec->unit_spp);
-  unsigned char h[crypto_hash_sha256_BYTES];
-  crypto_hash_sha256_state st;
-  crypto_hash_sha256_init(&st);
-  crypto_hash_sha256_update(&st, spec->scene_hash, CV_WIRE_HASH_BYTES);
-  crypto_hash_sha256_update(&st, (const unsigned char *)text, (unsigned long long)n);
-  crypto_hash_sha256_final(&st, h);
-  char hex[17];
-  for (int i = 0; i < 8; i++) snprintf(hex + 2 * i, 3, "%02x", h[i]);
-  snprintf(out, size, "%s/jobs/%s.ckpt", state, hex);
+enum {
+  O_STATE = 256,
+  O_LISTEN,
+  O_SECRET,
+  O_TOKEN,
+  O_HEARTBEAT,
+  O_LEASE,
+  O_RUN,
+  O_SPP,
+  O_GOAL,
+  O_MAX_SECONDS,
+  O_WIDTH,
+  O_HEIGHT,
+  O_SEED,
+  O_DEPTH,
+  O_TILE,
+  O_UNIT,
+  O_PASS,
+  O_HTTP,
+  O_CONFIG,
+  O_MAX_WORKERS,
+  O_MAX_UPLOAD,
+  O_DENOISER,
+  O_ANALYSIS_THREADS,
+};
+
+typedef struct run_job {
+  const char *scene, *out, *goal;
+  long long spp, width, height, seed, depth, tile, unit, pass;
+  double max_seconds;
+} run_job;
+
+/* The --run-job flags as the job JSON an HTTP client would send, parsed by
+ * the same parser. */
+static int run_job_spec(const run_job *r, cv_job_spec *spec, cv_error *err) {
+  json_t *o = json_pack("{s:s}", "scene", r->scene);
+  const struct {
+    const char *key;
+    long long v;
+  } ints[] = {{"spp", r->spp},       {"width", r->width},     {"height", r->height},
+              {"seed", r->seed},     {"max_depth", r->depth}, {"tile", r->tile},
+              {"unit_spp", r->unit}, {"pass_spp", r->pass}};
+  for (size_t i = 0; o && i < sizeof ints / sizeof ints[0]; i++)
+    if (ints[i].v >= 0) json_object_set_new(o, ints[i].key, json_integer(ints[i].v));
+  if (o && r->goal) json_object_set_new(o, "goal", json_string(r->goal));
+  if (o && r->max_seconds > 0.0) json_object_set_new(o, "max_seconds", json_real(r->max_seconds));
+  char *text = o ? json_dumps(o, JSON_COMPACT) : NULL;
+  json_decref(o);
+  if (!text) return cv_error_set(err, CV_ENOMEM, NULL, 0, "out of memory");
+  int rc = cv_job_spec_parse(text, strlen(text), spec, err);
+  free(text);
+  return rc;
 }
 
-typedef struct checkpointer {
-  char path[4400];
-} checkpointer;
-
-/* After every pass: the frame to disk, atomically, before the next pass. */
-static void on_pass(void *user, uint64_t job_id, uint32_t pass, uint32_t spp, const cv_merge *m) {
-  const checkpointer *c = user;
-  cv_error err = {0};
-  char buf[CV_ERROR_MESSAGE_MAX + 300];
-  if (cv_merge_checkpoint_write(m, c->path, &err))
-    fprintf(stderr, "converged: job %llu pass %u: checkpoint failed: %s\n",
-            (unsigned long long)job_id, pass, cv_error_format(&err, buf, sizeof buf));
-  else
-    fprintf(stderr, "converged: job %llu pass %u (%u spp) checkpointed\n",
-            (unsigned long long)job_id, pass, spp);
+static int copy_file(const char *from, const char *to, cv_error *err) {
+  FILE *in = fopen(from, "rb");
+  char tmp[4200];
+  snprintf(tmp, sizeof tmp, "%s.tmp.%ld", to, (long)getpid());
+  FILE *out = in ? fopen(tmp, "wb") : NULL;
+  int rc = CV_OK;
+  if (!in || !out) rc = cv_error_set(err, CV_EIO, in ? to : from, 0, "%s", strerror(errno));
+  char buf[65536];
+  size_t n;
+  while (!rc && (n = fread(buf, 1, sizeof buf, in)) > 0)
+    if (fwrite(buf, 1, n, out) != n) rc = cv_error_set(err, CV_EIO, to, 0, "cannot write");
+  if (in) fclose(in);
+  if (out && fclose(out) != 0 && !rc) rc = cv_error_set(err, CV_EIO, to, 0, "cannot write");
+  if (!rc && rename(tmp, to) != 0) rc = cv_error_set(err, CV_EIO, to, 0, "%s", strerror(errno));
+  if (rc) remove(tmp);
+  return rc;
 }
 
-int main(int argc, char **argv) {
-  const char *state = NULL, *listen_addr = "127.0.0.1:8471", *secret_file = NULL;
-  const char *token_file = NULL, *run_scene = NULL, *out_path = NULL, *http_addr = NULL;
-  long long heartbeat = 1000, lease = 10000;
-  cv_farm_job_spec spec;
-  cv_farm_job_spec_default(&spec);
-  enum {
-    O_STATE = 256,
-    O_LISTEN,
-    O_SECRET,
-    O_TOKEN,
-    O_HEARTBEAT,
-    O_LEASE,
-    O_RUN,
-    O_SPP,
-    O_WIDTH,
-    O_HEIGHT,
-    O_SEED,
-    O_DEPTH,
-    O_TILE,
-    O_UNIT,
-    O_PASS,
-    O_HTTP,
-    O_CONFIG
-  };
+static void on_worker_event(void *user, const cv_worker_info *info, int connected) {
+  cv_jobs_worker_event(user, info, connected);
+}
+
+/* Parses the command line over the config; returns 0, or an exit code. */
+static int parse_args(int argc, char **argv, cv_daemon_config *cfg, run_job *run, int *http_set) {
   static const struct option opts[] = {
       {"state", required_argument, 0, O_STATE},
       {"workers-listen", required_argument, 0, O_LISTEN},
@@ -158,6 +161,8 @@ int main(int argc, char **argv) {
       {"lease-ms", required_argument, 0, O_LEASE},
       {"run-job", required_argument, 0, O_RUN},
       {"spp", required_argument, 0, O_SPP},
+      {"goal", required_argument, 0, O_GOAL},
+      {"max-seconds", required_argument, 0, O_MAX_SECONDS},
       {"width", required_argument, 0, O_WIDTH},
       {"height", required_argument, 0, O_HEIGHT},
       {"seed", required_argument, 0, O_SEED},
@@ -167,209 +172,297 @@ int main(int argc, char **argv) {
       {"pass-spp", required_argument, 0, O_PASS},
       {"http", required_argument, 0, O_HTTP},
       {"config", required_argument, 0, O_CONFIG},
+      {"max-workers", required_argument, 0, O_MAX_WORKERS},
+      {"max-upload-bytes", required_argument, 0, O_MAX_UPLOAD},
+      {"denoiser", required_argument, 0, O_DENOISER},
+      {"analysis-threads", required_argument, 0, O_ANALYSIS_THREADS},
       {"help", no_argument, 0, 'h'},
       {0, 0, 0, 0},
   };
+  /* The config file first, wherever --config stands: flags override it. */
+  for (int i = 1; i < argc; i++) {
+    const char *path = NULL;
+    if (strcmp(argv[i], "--config") == 0 && i + 1 < argc) path = argv[i + 1];
+    if (strncmp(argv[i], "--config=", 9) == 0) path = argv[i] + 9;
+    if (!path) continue;
+    cv_error err = {0};
+    char buf[CV_ERROR_MESSAGE_MAX + 300];
+    if (cv_daemon_config_load(path, cfg, &err)) {
+      fprintf(stderr, "converged: --config: %s\n", cv_error_format(&err, buf, sizeof buf));
+      return 2;
+    }
+  }
   int ch;
   long long v = 0;
   while ((ch = getopt_long(argc, argv, "o:h", opts, NULL)) != -1) {
+    static const struct {
+      int id;
+      const char *flag;
+      long long lo, hi;
+    } ranges[] = {
+        {O_HEARTBEAT, "--heartbeat-ms", 10, 600000},
+        {O_LEASE, "--lease-ms", 20, 86400000},
+        {O_SPP, "--spp", 1, 1 << 24},
+        {O_WIDTH, "--width", 1, 16384},
+        {O_HEIGHT, "--height", 1, 16384},
+        {O_SEED, "--seed", 0, 0x7FFFFFFF},
+        {O_DEPTH, "--max-depth", 1, 1024},
+        {O_TILE, "--tile", 8, 256},
+        {O_UNIT, "--unit-spp", 1, 4096},
+        {O_PASS, "--pass-spp", 1, 1 << 24},
+        {O_MAX_WORKERS, "--max-workers", 1, 65536},
+        {O_MAX_UPLOAD, "--max-upload-bytes", 1024, 1ll << 31},
+        {O_ANALYSIS_THREADS, "--analysis-threads", 0, 1024},
+    };
+    for (size_t i = 0; i < sizeof ranges / sizeof ranges[0]; i++)
+      if (ranges[i].id == ch &&
+          (v = number(ranges[i].flag, optarg, ranges[i].lo, ranges[i].hi)) < 0)
+        return 2;
+    int bad = 0;
     switch (ch) {
       case O_STATE:
-        state = optarg;
+        bad = copy_string(cfg->state, sizeof cfg->state, "--state", optarg);
         break;
       case O_LISTEN:
-        listen_addr = optarg;
-        break;
-      case O_SECRET:
-        secret_file = optarg;
-        break;
-      case O_TOKEN:
-        token_file = optarg;
-        break;
-      case O_RUN:
-        run_scene = optarg;
-        break;
-      case 'o':
-        out_path = optarg;
+        bad = copy_string(cfg->workers_listen, sizeof cfg->workers_listen, "--workers-listen",
+                          optarg);
         break;
       case O_HTTP:
-        http_addr = optarg;
+        bad = copy_string(cfg->http, sizeof cfg->http, "--http", optarg);
+        *http_set = 1;
+        break;
+      case O_SECRET:
+        bad = copy_string(cfg->secret_file, sizeof cfg->secret_file, "--secret-file", optarg);
+        break;
+      case O_TOKEN:
+        bad = copy_string(cfg->token_file, sizeof cfg->token_file, "--token-file", optarg);
+        break;
+      case O_DENOISER:
+        bad = copy_string(cfg->denoiser, sizeof cfg->denoiser, "--denoiser", optarg);
         break;
       case O_CONFIG:
-        fprintf(stderr, "converged: --config: the config file is not built yet\n");
-        return 2;
+        break; /* read above */
+      case O_HEARTBEAT:
+        cfg->heartbeat_ms = (uint32_t)v;
+        break;
+      case O_LEASE:
+        cfg->lease_ms = (uint32_t)v;
+        break;
+      case O_MAX_WORKERS:
+        cfg->max_workers = (uint32_t)v;
+        break;
+      case O_MAX_UPLOAD:
+        cfg->max_upload_bytes = (uint64_t)v;
+        break;
+      case O_ANALYSIS_THREADS:
+        cfg->analysis_threads = (int)v;
+        break;
+      case O_RUN:
+        run->scene = optarg;
+        break;
+      case 'o':
+        run->out = optarg;
+        break;
+      case O_GOAL:
+        run->goal = optarg;
+        break;
+      case O_MAX_SECONDS: {
+        char *end;
+        run->max_seconds = strtod(optarg, &end);
+        if (*end || !(run->max_seconds > 0.0)) {
+          fprintf(stderr, "converged: --max-seconds %s: expected a positive number\n", optarg);
+          return 2;
+        }
+        break;
+      }
+      case O_SPP:
+        run->spp = v;
+        break;
+      case O_WIDTH:
+        run->width = v;
+        break;
+      case O_HEIGHT:
+        run->height = v;
+        break;
+      case O_SEED:
+        run->seed = v;
+        break;
+      case O_DEPTH:
+        run->depth = v;
+        break;
+      case O_TILE:
+        run->tile = v;
+        break;
+      case O_UNIT:
+        run->unit = v;
+        break;
+      case O_PASS:
+        run->pass = v;
+        break;
       case 'h':
         usage(stdout);
-        return 0;
-      case '?':
+        return -1;
+      default:
         usage(stderr);
         return 2;
-      default: {
-        static const struct {
-          int id;
-          const char *flag;
-          long long lo, hi;
-        } ranges[] = {
-            {O_HEARTBEAT, "--heartbeat-ms", 10, 600000},
-            {O_LEASE, "--lease-ms", 20, 86400000},
-            {O_SPP, "--spp", 1, 1 << 24},
-            {O_WIDTH, "--width", 1, 16384},
-            {O_HEIGHT, "--height", 1, 16384},
-            {O_SEED, "--seed", 0, 0x7FFFFFFF},
-            {O_DEPTH, "--max-depth", 1, 1024},
-            {O_TILE, "--tile", 8, 256},
-            {O_UNIT, "--unit-spp", 1, 4096},
-            {O_PASS, "--pass-spp", 1, 1 << 24},
-        };
-        for (size_t i = 0; i < sizeof ranges / sizeof ranges[0]; i++)
-          if (ranges[i].id == ch &&
-              (v = number(ranges[i].flag, optarg, ranges[i].lo, ranges[i].hi)) < 0)
-            return 2;
-        switch (ch) {
-          case O_HEARTBEAT:
-            heartbeat = v;
-            break;
-          case O_LEASE:
-            lease = v;
-            break;
-          case O_SPP:
-            spec.spp = (uint32_t)v;
-            break;
-          case O_WIDTH:
-            spec.width = (uint32_t)v;
-            break;
-          case O_HEIGHT:
-            spec.height = (uint32_t)v;
-            break;
-          case O_SEED:
-            spec.seed = (uint64_t)v;
-            break;
-          case O_DEPTH:
-            spec.max_depth = (uint16_t)v;
-            break;
-          case O_TILE:
-            spec.tile = (uint32_t)v;
-            break;
-          case O_UNIT:
-            spec.unit_spp = (uint32_t)v;
-            break;
-          case O_PASS:
-            spec.pass_spp = (uint32_t)v;
-            break;
-          default:
-            usage(stderr);
-            return 2;
-        }
-      }
     }
+    if (bad) return 2;
   }
-  if (optind < argc) return die("unexpected argument '%s'", argv[optind]) + 1;
-  if (!state) return die("%s", "--state DIR is required") + 1;
-  if (run_scene && (!spec.spp || !out_path))
-    return die("%s", "--run-job needs --spp N and -o OUT.exr") + 1;
-  if (lease <= heartbeat) return die("%s", "--lease-ms must be longer than --heartbeat-ms") + 1;
+  if (optind < argc) {
+    fprintf(stderr, "converged: unexpected argument '%s'\n", argv[optind]);
+    return 2;
+  }
+  if (run->scene && ((!run->spp && !run->goal) || !run->out)) {
+    fprintf(stderr, "converged: --run-job needs --spp N or --goal GOAL, and -o OUT.exr\n");
+    return 2;
+  }
+  return 0;
+}
 
-  if (make_dir(state)) return die("cannot create the state folder %s", state);
+static int make_dir(const char *path) { return mkdir(path, 0700) == 0 || errno == EEXIST ? 0 : -1; }
+
+int main(int argc, char **argv) {
+  cv_daemon_config cfg;
+  cv_daemon_config_default(&cfg);
+  run_job run = {.spp = 0,
+                 .width = -1,
+                 .height = -1,
+                 .seed = -1,
+                 .depth = -1,
+                 .tile = -1,
+                 .unit = -1,
+                 .pass = -1};
+  int http_set = 0;
+  int status = parse_args(argc, argv, &cfg, &run, &http_set);
+  if (status) return status < 0 ? 0 : status;
+  if (!run.spp) run.spp = -1;
+  /* A batch job serves no HTTP unless asked: its tests run side by side. */
+  if (run.scene && !http_set) cfg.http[0] = '\0';
   cv_error err = {0};
-  char buf[CV_ERROR_MESSAGE_MAX + 300], secret_path[4200], token_path[4200];
-  if (strlen(state) > 4000) return die("%s", "--state: path too long");
-  if (cv_auth_init(&err)) return die("%s", cv_error_format(&err, buf, sizeof buf));
-  snprintf(secret_path, sizeof secret_path, "%s", secret_file ? secret_file : "");
-  if (!secret_file) snprintf(secret_path, sizeof secret_path, "%s/worker-secret", state);
-  snprintf(token_path, sizeof token_path, "%s", token_file ? token_file : "");
-  if (!token_file) snprintf(token_path, sizeof token_path, "%s/token", state);
+  char buf[CV_ERROR_MESSAGE_MAX + 300];
+  if (cv_daemon_config_check(&cfg, &err)) {
+    fprintf(stderr, "converged: %s\n", cv_error_format(&err, buf, sizeof buf));
+    return 2;
+  }
+  cv_job_spec run_spec;
+  if (run.scene && run_job_spec(&run, &run_spec, &err)) {
+    fprintf(stderr, "converged: --run-job: %s\n", cv_error_format(&err, buf, sizeof buf));
+    return 2;
+  }
+  if (make_dir(cfg.state)) {
+    fprintf(stderr, "converged: cannot create the state folder %s: %s\n", cfg.state,
+            strerror(errno));
+    return 1;
+  }
+  char secret_path[4200], token_path[4200], db_path[4200];
+  snprintf(secret_path, sizeof secret_path, "%s", cfg.secret_file);
+  if (!cfg.secret_file[0]) snprintf(secret_path, sizeof secret_path, "%s/worker-secret", cfg.state);
+  snprintf(token_path, sizeof token_path, "%s", cfg.token_file);
+  if (!cfg.token_file[0]) snprintf(token_path, sizeof token_path, "%s/token", cfg.state);
+  snprintf(db_path, sizeof db_path, "%s/converge.db", cfg.state);
+
   cv_auth_key secret, token;
   int created = 0;
-  if ((secret_file ? cv_auth_key_load(secret_path, &secret, &err)
-                   : cv_auth_key_ensure(secret_path, &secret, &created, &err)))
-    return die("%s", cv_error_format(&err, buf, sizeof buf));
-  if (created) fprintf(stderr, "converged: created the worker secret %s\n", secret_path);
-  if ((token_file ? cv_auth_key_load(token_path, &token, &err)
-                  : cv_auth_key_ensure(token_path, &token, &created, &err)))
-    return die("%s", cv_error_format(&err, buf, sizeof buf));
-
   cv_farm *farm = NULL;
+  cv_store *store = NULL;
+  cv_jobs *jobs = NULL;
   cv_worker_server *server = NULL;
   cv_http_api *api = NULL;
   uint64_t job = 0;
-  int status = 1;
-  if (cv_farm_new((uint32_t)lease, &farm, &err)) goto fail;
-  static checkpointer ckpt;
-  if (run_scene) {
-    if (register_scene(farm, state, run_scene, spec.scene_hash, &err)) goto fail;
-    char jobs[4200];
-    snprintf(jobs, sizeof jobs, "%s/jobs", state);
-    if (make_dir(jobs)) {
-      cv_error_set(&err, CV_EIO, jobs, 0, "cannot create: %s", strerror(errno));
+  status = 1;
+  memset(&secret, 0, sizeof secret);
+  memset(&token, 0, sizeof token);
+  if (cv_auth_init(&err)) goto fail;
+  if ((cfg.secret_file[0] ? cv_auth_key_load(secret_path, &secret, &err)
+                          : cv_auth_key_ensure(secret_path, &secret, &created, &err)))
+    goto fail;
+  if (created) fprintf(stderr, "converged: created the worker secret %s\n", secret_path);
+  if ((cfg.token_file[0] ? cv_auth_key_load(token_path, &token, &err)
+                         : cv_auth_key_ensure(token_path, &token, &created, &err)))
+    goto fail;
+  if (created) fprintf(stderr, "converged: created the API token %s\n", token_path);
+  if (cv_store_open(db_path, &store, &err) || cv_farm_new(cfg.lease_ms, &farm, &err)) goto fail;
+  cv_jobs_config jcfg = {cfg.state, farm, store, cfg.denoiser[0] ? cfg.denoiser : NULL,
+                         cfg.analysis_threads};
+  if (cv_jobs_new(&jcfg, &jobs, &err)) goto fail;
+  size_t resumed = 0;
+  if (cv_jobs_resume(jobs, &resumed, &err)) goto fail;
+  if (resumed) fprintf(stderr, "converged: resumed %zu unfinished job(s)\n", resumed);
+  if (run.scene) {
+    job = cv_jobs_find_unfinished(jobs, &run_spec);
+    if (job)
+      fprintf(stderr, "converged: --run-job is job %llu, resumed\n", (unsigned long long)job);
+    else if (cv_jobs_submit(jobs, &run_spec, &job, &err))
       goto fail;
-    }
-    checkpoint_path(state, &spec, ckpt.path, sizeof ckpt.path);
-    cv_merge *resumed = NULL;
-    cv_error cerr = {0};
-    int rc = cv_merge_checkpoint_read(ckpt.path, &resumed, &cerr);
-    if (rc == CV_OK) {
-      fprintf(stderr, "converged: resuming the job from its checkpoint at %u spp\n",
-              cv_merge_frame_samples(resumed));
-      if (cv_farm_resume_job(farm, &spec, resumed, &job, &err)) goto fail;
-    } else {
-      if (rc != CV_ENOTFOUND)
-        fprintf(stderr, "converged: ignoring the checkpoint: %s\n",
-                cv_error_format(&cerr, buf, sizeof buf));
-      if (cv_farm_add_job(farm, &spec, &job, &err)) goto fail;
-    }
-    cv_farm_on_pass(farm, on_pass, &ckpt);
   }
-  cv_worker_server_config cfg = {listen_addr, &secret, (uint32_t)heartbeat, (uint32_t)lease, 1024};
-  if (cv_worker_server_new(&cfg, farm, &server, &err)) goto fail;
-  fprintf(stderr, "converged: listening for workers on %s (port %u)\n", listen_addr,
+  cv_worker_server_config wcfg = {cfg.workers_listen, &secret, cfg.heartbeat_ms, cfg.lease_ms,
+                                  cfg.max_workers};
+  if (cv_worker_server_new(&wcfg, farm, &server, &err)) goto fail;
+  cv_worker_server_on_worker(server, on_worker_event, jobs);
+  fprintf(stderr, "converged: listening for workers on %s (port %u)\n", cfg.workers_listen,
           cv_worker_server_port(server));
-  if (http_addr) {
-    if (cv_http_api_new(http_addr, farm, server, &token, state, &api, &err)) goto fail;
-    fprintf(stderr, "converged: serving HTTP on %s (http port %u)\n", http_addr,
+  if (cfg.http[0]) {
+    cv_http_api_config hcfg = {cfg.http, jobs,   farm,      server,
+                               store,    &token, cfg.state, cfg.max_upload_bytes};
+    if (cv_http_api_new(&hcfg, &api, &err)) goto fail;
+    fprintf(stderr, "converged: serving HTTP on %s (http port %u)\n", cfg.http,
             cv_http_api_port(api));
   }
   signal(SIGINT, on_signal);
   signal(SIGTERM, on_signal);
   signal(SIGPIPE, SIG_IGN);
   double t0 = cv__monotonic_seconds();
-  cv_farm_job_status js = {0};
   while (!stop_requested) {
     /* With HTTP, short rounds: a request waits at most one of them. */
-    if (cv_worker_server_poll(server, api ? 10 : 100)) {
+    if (cv_worker_server_poll(server, api ? 10 : 20)) {
       cv_error_set(&err, CV_EIO, NULL, 0, "poll failed: %s", strerror(errno));
       goto fail;
     }
     cv_http_api_run(api);
-    if (job && cv_farm_job_status_get(farm, job, &js) == 0 && (js.done || js.cancelled)) break;
+    cv_jobs_poll(jobs, (uint64_t)(cv__monotonic_seconds() * 1000.0));
+    if (job && !cv_jobs_active(jobs, job)) break;
   }
-  if (job && js.cancelled)
-    fprintf(stderr, "converged: job %llu cancelled at %u spp\n", (unsigned long long)job,
-            js.spp_merged);
-  if (job && js.done) {
-    cv_image img;
-    if (cv_image_from_moments(&img, cv_farm_job_frame(farm, job), &err)) goto fail;
-    int rc = cv_exr_write(out_path, &img, &err);
-    cv_image_free(&img);
-    if (rc) goto fail;
-    fprintf(stderr,
-            "converged: job %llu done: %u spp in %u pass(es), %llu units merged, %llu "
-            "duplicates dropped, %llu reassigned, %.2f s; wrote %s\n",
-            (unsigned long long)job, js.spp_merged, js.pass, (unsigned long long)js.units_merged,
-            (unsigned long long)js.duplicates, (unsigned long long)js.reassigned,
-            cv__monotonic_seconds() - t0, out_path);
+  if (job && !cv_jobs_active(jobs, job)) {
+    char why[300];
+    json_t *j = cv_jobs_json(jobs, job, 0);
+    const char *state = json_string_value(json_object_get(j, "state"));
+    const char *path = cv_jobs_output(jobs, job, "exr", why, sizeof why);
+    if (path && copy_file(path, run.out, &err) == CV_OK) {
+      fprintf(stderr,
+              "converged: job %llu done: %lld spp, %s, %lld units merged, %lld "
+              "duplicates dropped, %lld reassigned, %.2f s; wrote %s\n",
+              (unsigned long long)job,
+              (long long)json_integer_value(json_object_get(j, "spp_done")),
+              json_string_value(json_object_get(j, "stop_reason")),
+              (long long)json_integer_value(json_object_get(j, "units_merged")),
+              (long long)json_integer_value(json_object_get(j, "duplicates")),
+              (long long)json_integer_value(json_object_get(j, "reassigned")),
+              cv__monotonic_seconds() - t0, run.out);
+      status = 0;
+    } else {
+      const char *e = json_string_value(json_object_get(j, "error"));
+      fprintf(stderr, "converged: job %llu %s%s%s%s\n", (unsigned long long)job,
+              state ? state : "?", e ? ": " : "", e ? e : "", path ? "" : "");
+      if (path) fprintf(stderr, "converged: %s\n", cv_error_format(&err, buf, sizeof buf));
+      status = state && strcmp(state, "cancelled") == 0 ? 0 : 1;
+    }
+    json_decref(j);
+  } else {
+    status = job ? 1 : 0; /* stopped by a signal */
   }
   /* Let the BYE frames go out. */
   cv_worker_server_say_bye(server);
   for (int i = 0; i < 50 && cv_worker_server_connections(server); i++)
     (void)cv_worker_server_poll(server, 20);
-  status = job && !js.done && !js.cancelled ? 1 : 0;
   goto done;
 fail:
   fprintf(stderr, "converged: %s\n", cv_error_format(&err, buf, sizeof buf));
 done:
   cv_http_api_free(api);
   cv_worker_server_free(server);
+  cv_jobs_free(jobs);
   cv_farm_free(farm);
+  cv_store_close(store);
   cv_auth_key_wipe(&secret);
   cv_auth_key_wipe(&token);
   return status;

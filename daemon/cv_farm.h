@@ -4,9 +4,9 @@
  * No sockets and no clock of its own (the caller passes now in ms), so the
  * whole flow is testable without a network.
  *
- * This first version runs jobs to a fixed sample count in passes of
- * pass_spp; the error goal plugs in through the pass loop
- * (cv_pass_loop.h) once the daemon drives it. */
+ * A job runs to its sample count in passes of pass_spp (the checkpoint
+ * interval) and then waits, done; the daemon's pass loop (cv_jobs.h)
+ * decides from the denoised estimate whether to extend it. */
 #ifndef CV_FARM_H
 #define CV_FARM_H
 
@@ -26,9 +26,10 @@ int cv_farm_new(uint32_t lease_ms, cv_farm **out, cv_error *err);
 void cv_farm_free(cv_farm *f);
 
 /* Registers the scene file at path (borrowed; the farm keeps a copy of the
- * string) under the name entry (its extension selects the worker's
- * loader): hashes it (SHA-256) into hash. Returns 0, CV_EIO (with err),
- * CV_EINVAL (a bad entry name: empty, '/', leading '.'). */
+ * string) under the wire entry (its extension selects the worker's loader;
+ * "scene.tar/PATH" for an archive, PROTOCOL.md): hashes it (SHA-256) into
+ * hash. Returns 0, CV_EIO (with err), CV_EINVAL (a bad entry: empty, an
+ * empty component, one starting with '.'). */
 int cv_farm_add_scene(cv_farm *f, const char *path, const char *entry,
                       unsigned char hash[CV_WIRE_HASH_BYTES], cv_error *err);
 
@@ -43,14 +44,15 @@ const char *cv_farm_scene_path(const cv_farm *f, const unsigned char hash[CV_WIR
                                uint64_t *size);
 
 typedef struct cv_farm_job_spec {
+  uint64_t id; /* 0: the farm numbers it; else this id (the daemon's store numbers its jobs) */
   unsigned char scene_hash[CV_WIRE_HASH_BYTES]; /* a registered scene */
   const char *scene_options;                    /* JSON text, borrowed (copied) */
   uint32_t width, height;
   uint64_t seed;
   uint16_t max_depth, rr_start_depth;
   uint8_t strategy;
-  uint32_t spp;      /* samples per pixel to render */
-  uint32_t pass_spp; /* samples per pass (the last may be shorter) */
+  uint32_t spp;      /* samples per pixel to render (cv_farm_extend_job raises it) */
+  uint32_t pass_spp; /* samples per pass, the checkpoint interval (the last may be shorter) */
   uint32_t tile;     /* tile side, 8..256 */
   uint32_t unit_spp; /* samples per unit, 1..4096 */
   int priority;
@@ -61,8 +63,9 @@ typedef struct cv_farm_job_spec {
  * passes of 64, priority 0; no scene and no sample count. */
 void cv_farm_job_spec_default(cv_farm_job_spec *spec);
 
-/* Adds a job and starts its first pass; *job_id is its id (from 1).
- * Returns 0 or CV_EINVAL/CV_ENOTFOUND/CV_ENOMEM with err. */
+/* Adds a job and starts its first pass; *job_id is its id (spec->id, or
+ * the next free one from 1). Returns 0 or CV_EINVAL (also: the id is taken)
+ * / CV_ENOTFOUND / CV_ENOMEM with err. */
 int cv_farm_add_job(cv_farm *f, const cv_farm_job_spec *spec, uint64_t *job_id, cv_error *err);
 
 /* cv_farm_add_job for a job that was interrupted: its frame so far (merged,
@@ -78,6 +81,17 @@ int cv_farm_resume_job(cv_farm *f, const cv_farm_job_spec *spec, cv_merge *merge
 typedef void (*cv_farm_pass_cb)(void *user, uint64_t job_id, uint32_t pass, uint32_t spp,
                                 const cv_merge *merge);
 void cv_farm_on_pass(cv_farm *f, cv_farm_pass_cb cb, void *user);
+
+/* A job that is done (every sample of its spec merged) and not cancelled
+ * goes on to spp samples (> its count now) in further passes: the pass
+ * loop asked for more. Returns 0, CV_ENOTFOUND, or CV_EINVAL with err. */
+int cv_farm_extend_job(cv_farm *f, uint64_t job_id, uint32_t spp, cv_error *err);
+
+/* Called for every unit result merged (the daemon records its units).
+ * unit is borrowed for the call. */
+typedef struct cv_unit cv_unit;
+typedef void (*cv_farm_unit_cb)(void *user, const cv_unit *unit, uint64_t worker_id);
+void cv_farm_on_unit(cv_farm *f, cv_farm_unit_cb cb, void *user);
 
 /* Up to max units for the worker, as the UNIT_ASSIGN messages to send. */
 size_t cv_farm_next(cv_farm *f, uint64_t worker_id, uint64_t now_ms, cv_msg_unit_assign *out,
@@ -121,7 +135,6 @@ size_t cv_farm_job_ids(const cv_farm *f, uint64_t *ids, size_t max);
  * leased[0..max) (their holders are to be sent UNIT_CANCEL); *count says
  * how many there were. Returns 0, CV_ENOTFOUND, or CV_EINVAL (done or
  * cancelled already, with err). */
-typedef struct cv_unit cv_unit;
 int cv_farm_cancel_job(cv_farm *f, uint64_t job_id, cv_unit *leased, size_t max, size_t *count,
                        cv_error *err);
 

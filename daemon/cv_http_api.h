@@ -1,7 +1,7 @@
-/* cv_http_api.h: the coordinator's HTTP/JSON API (libmicrohttpd, jansson),
- * first part: submitting jobs of built-in or registered scenes, reading
- * jobs and workers, a done job's EXR, cancelling a job, Prometheus
- * metrics. Served from the daemon's own loop (no thread of its own: the
+/* cv_http_api.h: the coordinator's HTTP/JSON API (libmicrohttpd, jansson):
+ * uploading scenes, submitting jobs (to an error goal or a sample count),
+ * reading jobs and workers, a job's EXR and PNG preview, cancelling a job,
+ * Prometheus metrics. Served from the daemon's own loop (no thread of its own: the
  * farm and the worker server are not shared across threads), so a request
  * waits at most one loop round. Writes need `Authorization: Bearer TOKEN`.
  * Errors are JSON `{"error": "..."}` with the right 4xx. HTTP_API.md lists
@@ -12,19 +12,31 @@
 #include "cv_auth.h"
 #include "cv_error.h"
 #include "cv_farm.h"
+#include "cv_jobs.h"
+#include "cv_store.h"
 #include "cv_worker_server.h"
 
 #include <stdint.h>
 
 typedef struct cv_http_api cv_http_api;
 
-/* Listens on listen ("HOST:PORT", numeric IPv4 or [IPv6]; port 0: any).
- * farm, workers, token and state_dir (the daemon's state folder: scenes and
- * outputs go under it) are borrowed and must outlive the API. *out is new
- * (cv_http_api_free). Returns 0, CV_EINVAL or CV_EIO with err. */
-int cv_http_api_new(const char *listen, cv_farm *farm, cv_worker_server *workers,
-                    const cv_auth_key *token, const char *state_dir, cv_http_api **out,
-                    cv_error *err);
+#define CV_HTTP_DEFAULT_MAX_UPLOAD (512ull << 20)
+
+/* Everything borrowed must outlive the API. */
+typedef struct cv_http_api_config {
+  const char *listen; /* "HOST:PORT", numeric IPv4 or [IPv6]; port 0: any */
+  cv_jobs *jobs;
+  cv_farm *farm;
+  cv_worker_server *workers;
+  cv_store *store;
+  const cv_auth_key *token;
+  const char *state_dir;     /* uploaded scenes go to STATE/scenes/ */
+  uint64_t max_upload_bytes; /* a scene upload; 0: CV_HTTP_DEFAULT_MAX_UPLOAD */
+} cv_http_api_config;
+
+/* Listens. *out is new (cv_http_api_free). Returns 0, CV_EINVAL or CV_EIO
+ * with err. */
+int cv_http_api_new(const cv_http_api_config *config, cv_http_api **out, cv_error *err);
 
 /* Serves whatever requests are ready, without blocking. */
 void cv_http_api_run(cv_http_api *a);

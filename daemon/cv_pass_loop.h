@@ -65,6 +65,20 @@ int cv_pass_loop_next(cv_pass_loop *loop, uint32_t *begin, uint32_t *end);
 int cv_pass_loop_finish(cv_pass_loop *loop, const cv_moments *merged, double render_seconds,
                         cv_error *err);
 
+/* Puts a new loop where an interrupted job was (the daemon after a
+ * restart): records[0..count) are its analysed passes, oldest first (spp
+ * increasing, copied; the last one's spp is where the analysis stands);
+ * planned_end the end of the pass it was rendering (> done_spp).
+ * The next cv_pass_loop_next returns [done_spp, planned_end), and the
+ * decisions after it are the ones the job would have made: the same
+ * history, the same analysis. Only before the first cv_pass_loop_next.
+ * Returns 0, or CV_EINVAL / CV_ENOMEM with err. */
+int cv_pass_loop_restore(cv_pass_loop *loop, const cv_pass_record *records, size_t count,
+                         uint32_t planned_end, cv_error *err);
+
+/* The end of the pass being rendered (or the last one, once stopped). */
+uint32_t cv_pass_loop_planned_end(const cv_pass_loop *loop);
+
 /* Stops the job at the next decision point (any thread). */
 void cv_pass_loop_cancel(cv_pass_loop *loop);
 

@@ -61,6 +61,11 @@ typedef struct cv_worker_info {
 /* The authenticated workers, up to max; returns how many there are. */
 size_t cv_worker_server_list(const cv_worker_server *s, cv_worker_info *out, size_t max);
 
+/* Called when a worker has authenticated (connected = 1) and when its
+ * connection is gone (0). info is borrowed for the call. */
+typedef void (*cv_worker_event_cb)(void *user, const cv_worker_info *info, int connected);
+void cv_worker_server_on_worker(cv_worker_server *s, cv_worker_event_cb cb, void *user);
+
 /* Sends UNIT_CANCEL for each unit to the worker holding it (cv_unit.holder),
  * if that worker is still connected. */
 void cv_worker_server_cancel_units(cv_worker_server *s, const cv_unit *units, size_t count);

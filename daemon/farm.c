@@ -3,6 +3,7 @@
 
 #include "cv_merge.h"
 #include "cv_scheduler.h"
+#include "cv_tar.h"
 
 #include <errno.h>
 #include <sodium.h>
@@ -37,7 +38,14 @@ struct cv_farm {
   uint64_t next_job_id;
   cv_farm_pass_cb on_pass;
   void *on_pass_user;
+  cv_farm_unit_cb on_unit;
+  void *on_unit_user;
 };
+
+void cv_farm_on_unit(cv_farm *f, cv_farm_unit_cb cb, void *user) {
+  f->on_unit = cb;
+  f->on_unit_user = user;
+}
 
 void cv_farm_on_pass(cv_farm *f, cv_farm_pass_cb cb, void *user) {
   f->on_pass = cb;
@@ -93,13 +101,12 @@ static int hash_file(const char *path, unsigned char hash[CV_WIRE_HASH_BYTES], u
 
 int cv_farm_add_scene(cv_farm *f, const char *path, const char *entry,
                       unsigned char hash[CV_WIRE_HASH_BYTES], cv_error *err) {
-  size_t len = strlen(entry);
-  if (!len || len > CV_WIRE_ENTRY_MAX || strchr(entry, '/') || entry[0] == '.')
-    return cv_error_set(err, CV_EINVAL, entry, 0,
-                        "scene entry name must be 1 to %d bytes, with no '/' and no leading '.'",
-                        CV_WIRE_ENTRY_MAX);
+  /* The entry names a file in the worker's cache: the one rule both sides
+   * apply (a plain file name, or "scene.tar/PATH" in normal form). */
+  int rc = cv_tar_entry_parse(entry, NULL, err);
+  if (rc) return rc;
   uint64_t size;
-  int rc = hash_file(path, hash, &size, err);
+  rc = hash_file(path, hash, &size, err);
   if (rc) return rc;
   if (!size || size > CV_WIRE_MAX_SCENE)
     return cv_error_set(err, CV_ELIMIT, path, 0, "scene of %llu bytes: must be 1 to %llu",
@@ -194,6 +201,9 @@ static int add_job(cv_farm *f, const cv_farm_job_spec *spec, cv_merge *merged, u
   const char *options = spec->scene_options ? spec->scene_options : "{}";
   if (!s)
     rc = cv_error_set(err, CV_ENOTFOUND, "job", 0, "no scene of that hash");
+  else if (spec->id && find_job(f, spec->id))
+    rc = cv_error_set(err, CV_EINVAL, "job", 0, "job id %llu is taken",
+                      (unsigned long long)spec->id);
   else if (!spec->spp || spec->spp > CV_WIRE_MAX_SPP || !spec->pass_spp)
     rc = cv_error_set(err, CV_EINVAL, "job", 0,
                       "%u spp in passes of %u: must be 1 to %u, passes at least 1", spec->spp,
@@ -209,8 +219,9 @@ static int add_job(cv_farm *f, const cv_farm_job_spec *spec, cv_merge *merged, u
   f->jobs = grown;
   job *j = &f->jobs[f->num_jobs];
   memset(j, 0, sizeof *j);
-  j->id = f->next_job_id;
+  j->id = spec->id ? spec->id : f->next_job_id;
   j->spec = *spec;
+  j->spec.id = j->id;
   snprintf(j->options, sizeof j->options, "%s", options);
   j->spec.scene_options = NULL;
   j->scene = (size_t)(s - f->scenes);
@@ -231,7 +242,7 @@ static int add_job(cv_farm *f, const cv_farm_job_spec *spec, cv_merge *merged, u
     return rc;
   }
   f->num_jobs++;
-  f->next_job_id++;
+  if (j->id >= f->next_job_id) f->next_job_id = j->id + 1;
   *job_id = j->id;
   return CV_OK;
 }
@@ -351,6 +362,7 @@ int cv_farm_result(cv_farm *f, uint64_t worker_id, const cv_msg_unit_result *r, 
   if (rc) return rc;
   j->units_merged++;
   *merged = 1;
+  if (f->on_unit) f->on_unit(f->on_unit_user, &u, worker_id);
   if (holder && holder != worker_id) *cancel_holder = holder;
   if (cv_scheduler_pass_done(f->sched, j->id)) {
     if (f->on_pass) f->on_pass(f->on_pass_user, j->id, j->pass, j->pass_end, j->merge);
@@ -360,6 +372,23 @@ int cv_farm_result(cv_farm *f, uint64_t worker_id, const cv_msg_unit_result *r, 
       return rc;
   }
   return CV_OK;
+}
+
+int cv_farm_extend_job(cv_farm *f, uint64_t job_id, uint32_t spp, cv_error *err) {
+  job *j = find_job(f, job_id);
+  if (!j)
+    return cv_error_set(err, CV_ENOTFOUND, "job", 0, "no job %llu", (unsigned long long)job_id);
+  if (!j->done || j->cancelled || spp <= j->spec.spp || spp > CV_WIRE_MAX_SPP)
+    return cv_error_set(err, CV_EINVAL, "job", 0, "job %llu (%s, %u spp) cannot go on to %u spp",
+                        (unsigned long long)job_id,
+                        j->cancelled ? "cancelled"
+                        : j->done    ? "done"
+                                     : "running",
+                        j->spec.spp, spp);
+  j->spec.spp = spp;
+  int rc = start_pass(f, j, err);
+  if (!rc) j->done = 0;
+  return rc;
 }
 
 int cv_farm_job_status_get(const cv_farm *f, uint64_t job_id, cv_farm_job_status *out) {

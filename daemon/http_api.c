@@ -1,10 +1,12 @@
-/* http_api.c: the coordinator's HTTP/JSON API, first part (cv_http_api.h).
+/* http_api.c: the coordinator's HTTP/JSON API (cv_http_api.h).
  * libmicrohttpd runs without threads of its own and is driven by
  * cv_http_api_run from the daemon's loop; every handler builds its whole
- * response from the farm's and the worker server's state at that moment. */
+ * response from the jobs', farm's and worker server's state at that
+ * moment. */
 #include "cv_http_api.h"
 
 #include "cv_image.h"
+#include "cv_scene_upload.h"
 
 #include <arpa/inet.h>
 #include <errno.h>
@@ -20,15 +22,11 @@
 #include <time.h>
 
 #define MAX_LIST 4096
-#define MAX_BODY 65536 /* bytes of a request body (a job spec) */
+#define MAX_BODY 65536 /* bytes of a request body other than a scene upload */
 
 struct cv_http_api {
   struct MHD_Daemon *d;
-  cv_farm *farm;
-  cv_worker_server *workers;
-  const cv_auth_key *token;
-  const char *state_dir;
-  long started; /* names this process's outputs: job ids start again at 1 */
+  cv_http_api_config cfg;
   uint16_t port;
   uint64_t requests;
 };
@@ -71,11 +69,13 @@ static enum MHD_Result send_error(struct MHD_Connection *c, unsigned code, const
   return send_json(c, code, json_pack("{s:s}", "error", message));
 }
 
-/* One request's body, gathered over the upload callbacks. */
+/* One request's body, gathered over the upload callbacks, up to limit
+ * bytes (a scene upload may be large, anything else is small). */
 typedef struct request {
   char *body;
-  size_t len;
+  size_t len, cap, limit;
   int too_big;
+  int unauthorized; /* a write without the token: its body is drained, not kept */
 } request;
 
 static void request_done(void *cls, struct MHD_Connection *c, void **state,
@@ -91,27 +91,18 @@ static void request_done(void *cls, struct MHD_Connection *c, void **state,
 
 /* ---- handlers ---- */
 
-static json_t *job_json(const cv_http_api *a, uint64_t id) {
-  cv_farm_job_status st;
-  if (cv_farm_job_status_get(a->farm, id, &st)) return NULL;
-  const char *state = st.done ? "done" : st.cancelled ? "cancelled" : "running";
-  return json_pack("{s:I, s:s, s:i, s:i, s:i, s:I, s:I, s:I}", "id", (json_int_t)id, "state", state,
-                   "spp", (int)st.spp, "spp_done", (int)st.spp_merged, "pass", (int)st.pass,
-                   "units_merged", (json_int_t)st.units_merged, "duplicates",
-                   (json_int_t)st.duplicates, "reassigned", (json_int_t)st.reassigned);
-}
-
 static enum MHD_Result get_jobs(cv_http_api *a, struct MHD_Connection *c) {
   static uint64_t ids[MAX_LIST];
-  size_t n = cv_farm_job_ids(a->farm, ids, MAX_LIST);
+  size_t n = cv_jobs_ids(a->cfg.jobs, ids, MAX_LIST);
   json_t *list = json_array();
-  for (size_t i = 0; i < n && i < MAX_LIST; i++) json_array_append_new(list, job_json(a, ids[i]));
+  for (size_t i = 0; i < n && i < MAX_LIST; i++)
+    json_array_append_new(list, cv_jobs_json(a->cfg.jobs, ids[i], 0));
   return send_json(c, MHD_HTTP_OK, json_pack("{s:o}", "jobs", list));
 }
 
 static enum MHD_Result get_workers(cv_http_api *a, struct MHD_Connection *c) {
   static cv_worker_info w[MAX_LIST];
-  size_t n = cv_worker_server_list(a->workers, w, MAX_LIST);
+  size_t n = cv_worker_server_list(a->cfg.workers, w, MAX_LIST);
   json_t *list = json_array();
   for (size_t i = 0; i < n && i < MAX_LIST; i++)
     json_array_append_new(
@@ -124,25 +115,29 @@ static enum MHD_Result get_workers(cv_http_api *a, struct MHD_Connection *c) {
 /* Prometheus text format 0.0.4. */
 static enum MHD_Result get_metrics(cv_http_api *a, struct MHD_Connection *c) {
   static uint64_t ids[MAX_LIST];
-  size_t n = cv_farm_job_ids(a->farm, ids, MAX_LIST), running = 0;
+  size_t n = cv_jobs_ids(a->cfg.jobs, ids, MAX_LIST);
   uint64_t merged = 0, duplicates = 0, reassigned = 0;
   for (size_t i = 0; i < n && i < MAX_LIST; i++) {
     cv_farm_job_status st;
-    if (cv_farm_job_status_get(a->farm, ids[i], &st)) continue;
-    running += !st.done && !st.cancelled;
+    if (cv_farm_job_status_get(a->cfg.farm, ids[i], &st)) continue;
     merged += st.units_merged;
     duplicates += st.duplicates;
     reassigned += st.reassigned;
   }
+  cv_jobs_totals t;
+  cv_jobs_get_totals(a->cfg.jobs, &t);
   char *body = NULL;
   if (asprintf(&body,
                "# HELP converged_workers Authenticated worker connections.\n"
                "# TYPE converged_workers gauge\nconverged_workers %zu\n"
-               "# HELP converged_jobs Jobs known to the coordinator.\n"
-               "# TYPE converged_jobs gauge\nconverged_jobs %zu\n"
-               "# HELP converged_jobs_running Jobs neither done nor cancelled.\n"
-               "# TYPE converged_jobs_running gauge\nconverged_jobs_running %zu\n"
-               "# HELP converged_units_merged_total Unit results merged.\n"
+               "# HELP converged_jobs Jobs known to the coordinator, by state.\n"
+               "# TYPE converged_jobs gauge\n"
+               "converged_jobs{state=\"active\"} %zu\nconverged_jobs{state=\"done\"} %zu\n"
+               "converged_jobs{state=\"cancelled\"} %zu\nconverged_jobs{state=\"failed\"} %zu\n"
+               "# HELP converged_passes_analysed_total Passes denoised and estimated.\n"
+               "# TYPE converged_passes_analysed_total counter\n"
+               "converged_passes_analysed_total %llu\n"
+               "# HELP converged_units_merged_total Unit results merged (jobs of this run).\n"
                "# TYPE converged_units_merged_total counter\nconverged_units_merged_total %llu\n"
                "# HELP converged_unit_duplicates_total Late duplicate results dropped.\n"
                "# TYPE converged_unit_duplicates_total counter\n"
@@ -153,189 +148,115 @@ static enum MHD_Result get_metrics(cv_http_api *a, struct MHD_Connection *c) {
                "# HELP converged_http_requests_total HTTP requests served.\n"
                "# TYPE converged_http_requests_total counter\nconverged_http_requests_total "
                "%llu\n",
-               cv_worker_server_workers(a->workers), n, running, (unsigned long long)merged,
+               cv_worker_server_workers(a->cfg.workers), t.active, t.done, t.cancelled, t.failed,
+               (unsigned long long)t.passes_analysed, (unsigned long long)merged,
                (unsigned long long)duplicates, (unsigned long long)reassigned,
                (unsigned long long)a->requests) < 0)
     return MHD_NO;
   return send_text(c, MHD_HTTP_OK, "text/plain; version=0.0.4", body);
 }
 
-/* A whole number field of the job object in [lo, hi], or the default. */
-static int int_field(json_t *o, const char *key, long long lo, long long hi, long long def,
-                     long long *out, char *msg, size_t size) {
-  json_t *v = json_object_get(o, key);
-  if (!v) {
-    *out = def;
-    return 0;
+/* An error of ours as the HTTP status it means. */
+static unsigned status_of(int rc) {
+  switch (rc) {
+    case CV_ENOTFOUND:
+      return MHD_HTTP_NOT_FOUND;
+    case CV_ELIMIT:
+      return MHD_HTTP_CONTENT_TOO_LARGE;
+    case CV_EIO:
+    case CV_ENOMEM:
+    case CV_EINTERNAL:
+      return MHD_HTTP_INTERNAL_SERVER_ERROR;
+    default:
+      return MHD_HTTP_BAD_REQUEST;
   }
-  if (!json_is_integer(v) || json_integer_value(v) < lo || json_integer_value(v) > hi) {
-    snprintf(msg, size, "'%s' must be a whole number from %lld to %lld", key, lo, hi);
-    return -1;
-  }
-  *out = json_integer_value(v);
-  return 0;
 }
 
-static int hex_hash(const char *text, unsigned char hash[CV_WIRE_HASH_BYTES]) {
-  if (strlen(text) != 2 * CV_WIRE_HASH_BYTES) return 0;
-  for (int i = 0; i < CV_WIRE_HASH_BYTES; i++) {
-    unsigned v;
-    if (sscanf(text + 2 * i, "%2x", &v) != 1 || !strchr("0123456789abcdef", text[2 * i]) ||
-        !strchr("0123456789abcdef", text[2 * i + 1]))
-      return 0;
-    hash[i] = (unsigned char)v;
-  }
-  return 1;
-}
-
-/* POST /api/jobs: a job of a built-in scene or of a registered scene hash,
- * to a sample count. Every field is checked before anything is stored. */
+/* POST /api/jobs: every field checked (cv_job_spec_parse) before anything
+ * is stored. */
 static enum MHD_Result post_job(cv_http_api *a, struct MHD_Connection *c, const request *r) {
-  char msg[256];
-  json_error_t jerr;
-  json_t *o = json_loadb(r->body ? r->body : "", r->len, JSON_REJECT_DUPLICATES, &jerr);
-  if (!o) {
-    snprintf(msg, sizeof msg, "the job is not valid JSON: %s (line %d, column %d)", jerr.text,
-             jerr.line, jerr.column);
-    return send_error(c, MHD_HTTP_BAD_REQUEST, msg);
-  }
-  static const char *const known[] = {"scene",    "spp",       "width",    "height",
-                                      "seed",     "max_depth", "priority", "tile",
-                                      "unit_spp", "pass_spp",  "goal"};
-  const char *key;
-  json_t *val;
-  enum MHD_Result done = MHD_NO;
-  int bad = !json_is_object(o);
-  if (bad) snprintf(msg, sizeof msg, "the job must be a JSON object");
-  json_object_foreach(o, key, val) {
-    int ok = 0;
-    for (size_t i = 0; i < sizeof known / sizeof known[0]; i++) ok |= strcmp(key, known[i]) == 0;
-    if (!ok && !bad) {
-      snprintf(msg, sizeof msg, "unknown field '%.100s'", key);
-      bad = 1;
-    }
-  }
-  if (!bad && json_object_get(o, "goal")) {
-    snprintf(msg, sizeof msg, "error goals are not served over HTTP yet: give \"spp\"");
-    bad = 1;
-  }
-  json_t *scene = json_object_get(o, "scene");
-  if (!bad && !json_is_string(scene)) {
-    snprintf(msg, sizeof msg, "'scene' (a built-in scene name or a scene's SHA-256) is required");
-    bad = 1;
-  }
-  long long spp = 0, w, h, seed, depth, prio, tile, unit, pass;
-  cv_farm_job_spec d;
-  cv_farm_job_spec_default(&d);
-  if (!bad && !json_object_get(o, "spp")) {
-    snprintf(msg, sizeof msg, "'spp' is required");
-    bad = 1;
-  }
-  if (!bad)
-    bad = int_field(o, "spp", 1, CV_WIRE_MAX_SPP, 0, &spp, msg, sizeof msg) ||
-          int_field(o, "width", 1, CV_WIRE_MAX_IMAGE_SIDE, d.width, &w, msg, sizeof msg) ||
-          int_field(o, "height", 1, CV_WIRE_MAX_IMAGE_SIDE, d.height, &h, msg, sizeof msg) ||
-          int_field(o, "seed", 0, 0x7FFFFFFF, (long long)d.seed, &seed, msg, sizeof msg) ||
-          int_field(o, "max_depth", 1, 1024, d.max_depth, &depth, msg, sizeof msg) ||
-          int_field(o, "priority", -100, 100, d.priority, &prio, msg, sizeof msg) ||
-          int_field(o, "tile", 8, 256, d.tile, &tile, msg, sizeof msg) ||
-          int_field(o, "unit_spp", 1, 4096, d.unit_spp, &unit, msg, sizeof msg) ||
-          int_field(o, "pass_spp", 1, CV_WIRE_MAX_SPP, d.pass_spp, &pass, msg, sizeof msg);
-  if (bad) {
-    done = send_error(c, MHD_HTTP_BAD_REQUEST, msg);
-    json_decref(o);
-    return done;
-  }
-  cv_farm_job_spec spec = d;
+  cv_job_spec spec;
   cv_error err = {0};
-  const char *name = json_string_value(scene);
-  int rc;
-  if (hex_hash(name, spec.scene_hash)) {
-    uint64_t size;
-    rc = cv_farm_scene_path(a->farm, spec.scene_hash, &size) ? CV_OK : CV_ENOTFOUND;
-    if (rc) cv_error_set(&err, rc, name, 0, "no scene of that hash");
-  } else {
-    char dir[4096];
-    snprintf(dir, sizeof dir, "%s/scenes", a->state_dir);
-    if (mkdir(dir, 0700) != 0 && errno != EEXIST)
-      rc = cv_error_set(&err, CV_EIO, dir, 0, "cannot create: %s", strerror(errno));
-    else
-      rc = cv_farm_add_builtin_scene(a->farm, dir, name, spec.scene_hash, &err);
-  }
+  int rc = cv_job_spec_parse(r->body, r->len, &spec, &err);
   uint64_t id = 0;
-  if (!rc) {
-    spec.width = (uint32_t)w;
-    spec.height = (uint32_t)h;
-    spec.seed = (uint64_t)seed;
-    spec.max_depth = (uint16_t)depth;
-    spec.spp = (uint32_t)spp;
-    spec.pass_spp = (uint32_t)pass;
-    spec.tile = (uint32_t)tile;
-    spec.unit_spp = (uint32_t)unit;
-    spec.priority = (int)prio;
-    rc = cv_farm_add_job(a->farm, &spec, &id, &err);
-  }
-  json_decref(o);
-  if (rc == CV_ENOTFOUND) return send_error(c, MHD_HTTP_NOT_FOUND, err.message);
-  if (rc == CV_EIO || rc == CV_ENOMEM)
-    return send_error(c, MHD_HTTP_INTERNAL_SERVER_ERROR, err.message);
-  if (rc) return send_error(c, MHD_HTTP_BAD_REQUEST, err.message);
-  return send_json(c, MHD_HTTP_CREATED, job_json(a, id));
+  if (!rc) rc = cv_jobs_submit(a->cfg.jobs, &spec, &id, &err);
+  if (rc) return send_error(c, status_of(rc), err.message);
+  return send_json(c, MHD_HTTP_CREATED, cv_jobs_json(a->cfg.jobs, id, 1));
 }
 
-/* GET /api/jobs/{id}/result.exr: the merged frame of a done job. */
-static enum MHD_Result get_result(cv_http_api *a, struct MHD_Connection *c, uint64_t id) {
-  cv_farm_job_status st;
-  char msg[200];
-  if (cv_farm_job_status_get(a->farm, id, &st)) {
-    snprintf(msg, sizeof msg, "no job %llu", (unsigned long long)id);
-    return send_error(c, MHD_HTTP_NOT_FOUND, msg);
-  }
-  if (!st.done) {
-    snprintf(msg, sizeof msg, "job %llu is %s: %u of %u spp", (unsigned long long)id,
-             st.cancelled ? "cancelled" : "not done", st.spp_merged, st.spp);
-    return send_error(c, MHD_HTTP_CONFLICT, msg);
-  }
-  char path[4200];
-  /* HTTP jobs are not persisted yet, so ids restart with the daemon: the
-   * file name carries this process's start so a new job 1 never serves an
-   * old job 1's file. */
-  snprintf(path, sizeof path, "%s/jobs/http-%ld-%ld-%llu.exr", a->state_dir, a->started,
-           (long)getpid(), (unsigned long long)id);
-  struct stat sb;
-  if (stat(path, &sb) != 0) {
-    /* Written once, on the first request after the job is done. */
-    char dir[4200];
-    snprintf(dir, sizeof dir, "%s/jobs", a->state_dir);
-    (void)mkdir(dir, 0700);
-    cv_image img;
-    cv_error err = {0};
-    int rc = cv_image_from_moments(&img, cv_farm_job_frame(a->farm, id), &err);
-    if (!rc) {
-      rc = cv_exr_write(path, &img, &err);
-      cv_image_free(&img);
-    }
-    if (rc) return send_error(c, MHD_HTTP_INTERNAL_SERVER_ERROR, err.message);
-    if (stat(path, &sb) != 0) return send_error(c, MHD_HTTP_INTERNAL_SERVER_ERROR, "no output");
-  }
+/* GET /api/jobs/{id}/result.exr or /preview.png: a file of the job's. */
+static enum MHD_Result get_output(cv_http_api *a, struct MHD_Connection *c, uint64_t id,
+                                  const char *kind) {
+  char why[300];
+  const char *path = cv_jobs_output(a->cfg.jobs, id, kind, why, sizeof why);
+  if (!path)
+    return send_error(c, strncmp(why, "no job", 6) == 0 ? MHD_HTTP_NOT_FOUND : MHD_HTTP_CONFLICT,
+                      why);
   int fd = open(path, O_RDONLY | O_CLOEXEC);
-  if (fd < 0) return send_error(c, MHD_HTTP_INTERNAL_SERVER_ERROR, "cannot open the output");
+  struct stat sb;
+  if (fd < 0 || fstat(fd, &sb) != 0) {
+    if (fd >= 0) close(fd);
+    return send_error(c, MHD_HTTP_INTERNAL_SERVER_ERROR, "cannot open the output");
+  }
   struct MHD_Response *resp = MHD_create_response_from_fd((size_t)sb.st_size, fd);
   if (!resp) {
     close(fd);
     return MHD_NO;
   }
-  MHD_add_response_header(resp, "Content-Type", "image/x-exr");
+  MHD_add_response_header(resp, "Content-Type",
+                          strcmp(kind, "exr") == 0 ? "image/x-exr" : "image/png");
+  MHD_add_response_header(resp, "Cache-Control", "no-store");
   enum MHD_Result ok = MHD_queue_response(c, MHD_HTTP_OK, resp);
   MHD_destroy_response(resp);
   return ok;
+}
+
+/* POST /api/scenes: a .glb or a tar of a scene folder, checked whole
+ * (cv_scene_upload_store) before it is stored and registered with the
+ * farm; 201 for a new scene, 200 for one stored already. */
+static enum MHD_Result post_scene(cv_http_api *a, struct MHD_Connection *c, const request *r) {
+  const char *type = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Content-Type");
+  const char *kind = NULL;
+  if (type && strncmp(type, "model/gltf-binary", 17) == 0) kind = "glb";
+  if (type &&
+      (strncmp(type, "application/x-tar", 17) == 0 || strncmp(type, "application/tar", 15) == 0))
+    kind = "tar";
+  if (!kind)
+    return send_error(c, MHD_HTTP_UNSUPPORTED_MEDIA_TYPE,
+                      "a scene is a .glb (Content-Type: model/gltf-binary) or a tar of an OBJ or "
+                      "glTF folder (Content-Type: application/x-tar)");
+  char dir[4200];
+  snprintf(dir, sizeof dir, "%s/scenes", a->cfg.state_dir);
+  static cv_scene_upload_result up;
+  cv_error err = {0};
+  char buf[CV_ERROR_MESSAGE_MAX + 300];
+  int rc = cv_scene_upload_store(dir, r->body ? r->body : "", r->len, kind, a->cfg.max_upload_bytes,
+                                 &up, &err);
+  unsigned char hash[CV_WIRE_HASH_BYTES];
+  if (!rc) rc = cv_farm_add_scene(a->cfg.farm, up.blob_path, up.entry, hash, &err);
+  cv_store_scene row = {up.hex, up.entry, up.blob_path, up.bytes, kind, 0};
+  struct timespec ts;
+  clock_gettime(CLOCK_REALTIME, &ts);
+  row.created_ms = (int64_t)ts.tv_sec * 1000 + ts.tv_nsec / 1000000;
+  if (!rc) rc = cv_store_scene_put(a->cfg.store, &row, &err);
+  if (rc) return send_error(c, status_of(rc), cv_error_format(&err, buf, sizeof buf));
+  json_t *bounds = json_pack("[[f,f,f],[f,f,f]]", up.info.bounds_min[0], up.info.bounds_min[1],
+                             up.info.bounds_min[2], up.info.bounds_max[0], up.info.bounds_max[1],
+                             up.info.bounds_max[2]);
+  return send_json(
+      c, up.existed ? MHD_HTTP_OK : MHD_HTTP_CREATED,
+      json_pack("{s:s, s:s, s:I, s:s, s:I, s:i, s:i, s:i, s:I, s:o}", "scene", up.hex, "kind", kind,
+                "bytes", (json_int_t)up.bytes, "entry", up.entry, "triangles",
+                (json_int_t)up.info.triangles, "meshes", (int)up.info.meshes, "materials",
+                (int)up.info.materials, "lights", (int)up.info.punctual_lights,
+                "emissive_triangles", (json_int_t)up.info.emissive_triangles, "bounds", bounds));
 }
 
 /* 1 if the request carries the API token as a Bearer token. */
 static int authorized(const cv_http_api *a, struct MHD_Connection *c) {
   const char *h = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Authorization");
   if (!h || strncmp(h, "Bearer ", 7) != 0) return 0;
-  return cv_auth_token_matches(a->token, h + 7, strlen(h + 7));
+  return cv_auth_token_matches(a->cfg.token, h + 7, strlen(h + 7));
 }
 
 /* The job id of /api/jobs/ID[/rest], with rest pointing after it. */
@@ -352,44 +273,112 @@ static int parse_job_path(const char *url, uint64_t *id, const char **rest) {
   return 1;
 }
 
+static enum MHD_Result need_token(struct MHD_Connection *c) {
+  return send_error(c, MHD_HTTP_UNAUTHORIZED,
+                    "writes need 'Authorization: Bearer TOKEN' with the daemon's API token");
+}
+
+/* The body so far plus a piece; over the request's limit it is drained and
+ * refused at the end. */
+static int take_body(request *r, const char *data, size_t size) {
+  if (r->unauthorized) return 0;
+  if (r->too_big || size > r->limit - r->len) {
+    r->too_big = 1;
+    return 0;
+  }
+  if (r->len + size + 1 > r->cap) {
+    size_t cap = r->cap ? r->cap : 65536;
+    while (cap < r->len + size + 1) cap *= 2;
+    char *grown = realloc(r->body, cap);
+    if (!grown) return -1;
+    r->body = grown;
+    r->cap = cap;
+  }
+  memcpy(r->body + r->len, data, size);
+  r->len += size;
+  r->body[r->len] = '\0';
+  return 0;
+}
+
+static enum MHD_Result handle_job(cv_http_api *a, struct MHD_Connection *c, const char *url,
+                                  int get, int post) {
+  uint64_t id;
+  const char *rest;
+  char msg[160];
+  if (!parse_job_path(url, &id, &rest))
+    return send_error(c, MHD_HTTP_BAD_REQUEST, "a job id is a positive whole number");
+  if (strcmp(rest, "") == 0) {
+    if (!get) return send_error(c, MHD_HTTP_METHOD_NOT_ALLOWED, "use GET on a job");
+    json_t *j = cv_jobs_json(a->cfg.jobs, id, 1);
+    if (!j) {
+      snprintf(msg, sizeof msg, "no job %llu", (unsigned long long)id);
+      return send_error(c, MHD_HTTP_NOT_FOUND, msg);
+    }
+    return send_json(c, MHD_HTTP_OK, j);
+  }
+  if (strcmp(rest, "/result.exr") == 0 || strcmp(rest, "/preview.png") == 0) {
+    if (!get) return send_error(c, MHD_HTTP_METHOD_NOT_ALLOWED, "use GET on a job's file");
+    return get_output(a, c, id, rest[1] == 'r' ? "exr" : "png");
+  }
+  if (strcmp(rest, "/cancel") == 0) {
+    if (!post) return send_error(c, MHD_HTTP_METHOD_NOT_ALLOWED, "use POST to cancel a job");
+    if (!authorized(a, c)) return need_token(c);
+    cv_error err = {0};
+    static cv_unit leased[MAX_LIST];
+    size_t count = 0;
+    int rc = cv_jobs_cancel(a->cfg.jobs, id, leased, MAX_LIST, &count, &err);
+    /* Their workers can stop now (beyond MAX_LIST, their results are
+     * dropped when they come). */
+    if (!rc)
+      cv_worker_server_cancel_units(a->cfg.workers, leased, count < MAX_LIST ? count : MAX_LIST);
+    if (rc == CV_ENOTFOUND) return send_error(c, MHD_HTTP_NOT_FOUND, err.message);
+    if (rc) return send_error(c, MHD_HTTP_CONFLICT, err.message);
+    return send_json(c, MHD_HTTP_OK, cv_jobs_json(a->cfg.jobs, id, 1));
+  }
+  snprintf(msg, sizeof msg, "no such endpoint under a job: %.100s", rest);
+  return send_error(c, MHD_HTTP_NOT_FOUND, msg);
+}
+
 static enum MHD_Result handle(void *cls, struct MHD_Connection *c, const char *url,
                               const char *method, const char *version, const char *upload,
                               size_t *upload_size, void **state) {
   (void)version;
-  (void)upload;
   cv_http_api *a = cls;
   /* The first call only announces the request; the body comes in pieces. */
   if (!*state) {
-    *state = calloc(1, sizeof(request));
-    return *state ? MHD_YES : MHD_NO;
+    request *r = calloc(1, sizeof(request));
+    if (!r) return MHD_NO;
+    r->limit = strcmp(url, "/api/scenes") == 0 ? a->cfg.max_upload_bytes : MAX_BODY;
+    /* The token before the body: a write without it is refused as such,
+     * whatever its size, and its body is never held. */
+    r->unauthorized = strcmp(method, "POST") == 0 && !authorized(a, c);
+    *state = r;
+    return MHD_YES;
   }
   request *r = *state;
   if (*upload_size) {
-    if (!r->too_big && r->len + *upload_size <= MAX_BODY) {
-      char *grown = realloc(r->body, r->len + *upload_size + 1);
-      if (!grown) return MHD_NO;
-      memcpy(grown + r->len, upload, *upload_size);
-      r->body = grown;
-      r->len += *upload_size;
-      r->body[r->len] = '\0';
-    } else {
-      r->too_big = 1; /* drained, then refused */
-    }
+    if (take_body(r, upload, *upload_size)) return MHD_NO;
     *upload_size = 0;
     return MHD_YES;
   }
-  if (r->too_big) return send_error(c, MHD_HTTP_CONTENT_TOO_LARGE, "request body over 64 KiB");
   a->requests++;
   int get = strcmp(method, "GET") == 0, post = strcmp(method, "POST") == 0;
+  int write = post && (strcmp(url, "/api/jobs") == 0 || strcmp(url, "/api/scenes") == 0 ||
+                       (strncmp(url, "/api/jobs/", 10) == 0 && strstr(url, "/cancel")));
+  if (write && r->unauthorized) return need_token(c);
+  if (r->too_big) {
+    char msg[160];
+    snprintf(msg, sizeof msg, "request body over the limit of %zu bytes", r->limit);
+    return send_error(c, MHD_HTTP_CONTENT_TOO_LARGE, msg);
+  }
   if (strcmp(url, "/api/jobs") == 0) {
-    if (post) {
-      if (!authorized(a, c))
-        return send_error(c, MHD_HTTP_UNAUTHORIZED,
-                          "writes need 'Authorization: Bearer TOKEN' with the daemon's API token");
-      return post_job(a, c, r);
-    }
+    if (post) return authorized(a, c) ? post_job(a, c, r) : need_token(c);
     if (!get) return send_error(c, MHD_HTTP_METHOD_NOT_ALLOWED, "use GET or POST on /api/jobs");
     return get_jobs(a, c);
+  }
+  if (strcmp(url, "/api/scenes") == 0) {
+    if (!post) return send_error(c, MHD_HTTP_METHOD_NOT_ALLOWED, "use POST on /api/scenes");
+    return authorized(a, c) ? post_scene(a, c, r) : need_token(c);
   }
   if (strcmp(url, "/api/workers") == 0) {
     if (!get) return send_error(c, MHD_HTTP_METHOD_NOT_ALLOWED, "use GET on /api/workers");
@@ -399,43 +388,7 @@ static enum MHD_Result handle(void *cls, struct MHD_Connection *c, const char *u
     if (!get) return send_error(c, MHD_HTTP_METHOD_NOT_ALLOWED, "use GET on /metrics");
     return get_metrics(a, c);
   }
-  if (strncmp(url, "/api/jobs/", 10) == 0) {
-    uint64_t id;
-    const char *rest;
-    char msg[160];
-    if (!parse_job_path(url, &id, &rest))
-      return send_error(c, MHD_HTTP_BAD_REQUEST, "a job id is a positive whole number");
-    if (strcmp(rest, "") == 0) {
-      if (!get) return send_error(c, MHD_HTTP_METHOD_NOT_ALLOWED, "use GET on a job");
-      json_t *j = job_json(a, id);
-      if (!j) {
-        snprintf(msg, sizeof msg, "no job %llu", (unsigned long long)id);
-        return send_error(c, MHD_HTTP_NOT_FOUND, msg);
-      }
-      return send_json(c, MHD_HTTP_OK, j);
-    }
-    if (strcmp(rest, "/result.exr") == 0) {
-      if (!get) return send_error(c, MHD_HTTP_METHOD_NOT_ALLOWED, "use GET on a result");
-      return get_result(a, c, id);
-    }
-    if (strcmp(rest, "/cancel") == 0) {
-      if (!post) return send_error(c, MHD_HTTP_METHOD_NOT_ALLOWED, "use POST to cancel a job");
-      if (!authorized(a, c))
-        return send_error(c, MHD_HTTP_UNAUTHORIZED,
-                          "writes need 'Authorization: Bearer TOKEN' with the daemon's API token");
-      cv_error err = {0};
-      static cv_unit leased[MAX_LIST];
-      size_t count = 0;
-      int rc = cv_farm_cancel_job(a->farm, id, leased, MAX_LIST, &count, &err);
-      /* Their workers can stop now (beyond MAX_LIST, their results are
-       * dropped when they come). */
-      if (!rc)
-        cv_worker_server_cancel_units(a->workers, leased, count < MAX_LIST ? count : MAX_LIST);
-      if (rc == CV_ENOTFOUND) return send_error(c, MHD_HTTP_NOT_FOUND, err.message);
-      if (rc) return send_error(c, MHD_HTTP_CONFLICT, err.message);
-      return send_json(c, MHD_HTTP_OK, job_json(a, id));
-    }
-  }
+  if (strncmp(url, "/api/jobs/", 10) == 0) return handle_job(a, c, url, get, post);
   char msg[200];
   snprintf(msg, sizeof msg, "no such endpoint: %s %.100s", method, url);
   return send_error(c, MHD_HTTP_NOT_FOUND, msg);
@@ -443,9 +396,8 @@ static enum MHD_Result handle(void *cls, struct MHD_Connection *c, const char *u
 
 /* ---- life cycle ---- */
 
-int cv_http_api_new(const char *listen, cv_farm *farm, cv_worker_server *workers,
-                    const cv_auth_key *token, const char *state_dir, cv_http_api **out,
-                    cv_error *err) {
+int cv_http_api_new(const cv_http_api_config *cfg, cv_http_api **out, cv_error *err) {
+  const char *listen = cfg->listen;
   char host[64];
   const char *colon = listen ? strrchr(listen, ':') : NULL;
   if (!colon || (size_t)(colon - listen) >= sizeof host || !colon[1])
@@ -478,13 +430,13 @@ int cv_http_api_new(const char *listen, cv_farm *farm, cv_worker_server *workers
   }
   cv_http_api *a = calloc(1, sizeof *a);
   if (!a) return cv_error_set(err, CV_ENOMEM, NULL, 0, "out of memory");
-  a->farm = farm;
-  a->workers = workers;
-  a->token = token;
-  a->state_dir = state_dir;
-  a->started = (long)time(NULL);
+  a->cfg = *cfg;
+  if (!a->cfg.max_upload_bytes) a->cfg.max_upload_bytes = CV_HTTP_DEFAULT_MAX_UPLOAD;
   a->d = MHD_start_daemon(flags, (uint16_t)port, NULL, NULL, handle, a, MHD_OPTION_SOCK_ADDR,
                           (struct sockaddr *)&ss, MHD_OPTION_CONNECTION_LIMIT, (unsigned)256,
+                          /* 512 KiB read per connection per loop round (the default 32 KiB
+                           * took uploads in at about 1.4 MB/s). */
+                          MHD_OPTION_CONNECTION_MEMORY_LIMIT, (size_t)(512u << 10),
                           MHD_OPTION_CONNECTION_TIMEOUT, (unsigned)30, MHD_OPTION_NOTIFY_COMPLETED,
                           request_done, NULL, MHD_OPTION_END);
   if (!a->d) {

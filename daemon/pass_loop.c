@@ -169,6 +169,42 @@ static void decide(cv_pass_loop *l, cv_pass_record *rec) {
   if (l->planned_end <= n) l->planned_end = n + 1;
 }
 
+static int push_record(cv_pass_loop *l, const cv_pass_record *r);
+
+int cv_pass_loop_restore(cv_pass_loop *l, const cv_pass_record *records, size_t count,
+                         uint32_t planned_end, cv_error *err) {
+  if (!l || l->started || l->num_history)
+    return cv_error_set(err, CV_EINVAL, NULL, 0, "pass loop: restore only into a new loop");
+  uint32_t done = 0;
+  for (size_t i = 0; i < count; i++) {
+    if (records[i].spp <= done)
+      return cv_error_set(err, CV_EINVAL, NULL, 0,
+                          "pass loop: restored pass %zu at %u spp does not follow %u spp", i + 1,
+                          records[i].spp, done);
+    done = records[i].spp;
+  }
+  if (planned_end <= done)
+    return cv_error_set(err, CV_EINVAL, NULL, 0,
+                        "pass loop: the pass to render ends at %u spp, not after %u", planned_end,
+                        done);
+  for (size_t i = 0; i < count; i++)
+    if (push_record(l, &records[i]))
+      return cv_error_set(err, CV_ENOMEM, NULL, 0, "pass loop: no memory for the history");
+  l->done_spp = done;
+  l->planned_end = planned_end;
+  l->started = 1;
+  /* The clock goes on from where the job's history ends. */
+  l->start_time = cv__monotonic_seconds() - (count ? records[count - 1].seconds : 0.0);
+  if (count && records[count - 1].render_seconds > 0.0) {
+    uint32_t before = count >= 2 ? records[count - 2].spp : 0;
+    l->samples_per_second = (double)(done - before) * (double)l->cfg.width * (double)l->cfg.height /
+                            records[count - 1].render_seconds;
+  }
+  return CV_OK;
+}
+
+uint32_t cv_pass_loop_planned_end(const cv_pass_loop *l) { return l ? l->planned_end : 0; }
+
 static int push_record(cv_pass_loop *l, const cv_pass_record *r) {
   if (l->num_history == l->history_capacity) {
     size_t cap = l->history_capacity ? 2 * l->history_capacity : 16;

@@ -25,7 +25,8 @@
 #include "monotonic.h"
 
 #define HANDSHAKE_MS 10000
-#define CLOSING_MS 5000             /* a peer that does not take its last frames is cut off */
+#define CLOSING_MS 5000 /* a peer that does not take its last frames is cut off */
+#define READ_BUDGET_S 0.004
 #define WRITE_HIGH_WATER (4u << 20) /* stop streaming a scene above this */
 
 typedef enum { AWAIT_HELLO, AWAIT_AUTH, READY, CLOSING } conn_state;
@@ -58,7 +59,28 @@ struct cv_worker_server {
   size_t num_conns, cap_conns;
   uint64_t next_worker_id;
   struct pollfd *fds;
+  cv_worker_event_cb on_worker;
+  void *on_worker_user;
+  size_t next_reader; /* where the next round starts reading */
 };
+
+void cv_worker_server_on_worker(cv_worker_server *s, cv_worker_event_cb cb, void *user) {
+  s->on_worker = cb;
+  s->on_worker_user = user;
+}
+
+/* Tells the daemon a worker came or went (for its store). */
+static void worker_event(cv_worker_server *s, const conn *c, int connected, uint64_t now) {
+  if (!s->on_worker) return;
+  cv_worker_info w;
+  memset(&w, 0, sizeof w);
+  w.worker_id = c->worker_id;
+  snprintf(w.name, sizeof w.name, "%s", c->name);
+  snprintf(w.peer, sizeof w.peer, "%s", c->peer);
+  w.cores = c->cores;
+  w.connected_ms = now - c->welcomed_ms;
+  s->on_worker(s->on_worker_user, &w, connected);
+}
 
 static uint64_t now_ms(void) { return (uint64_t)(cv__monotonic_seconds() * 1000.0); }
 
@@ -292,6 +314,7 @@ static void handle(cv_worker_server *s, conn *c, const cv_wire_msg *m, uint64_t 
       c->welcomed_ms = now;
       log_line("worker %llu connected: %s (%s), %u cores", (unsigned long long)c->worker_id,
                c->name, c->peer, c->cores);
+      worker_event(s, c, 1, now);
       return;
     }
     case READY:
@@ -417,6 +440,7 @@ static void on_writable(conn *c) {
 static void close_conn(cv_worker_server *s, size_t i) {
   conn *c = &s->conns[i];
   if (c->worker_id) {
+    worker_event(s, c, 0, now_ms());
     cv_farm_worker_lost(s->farm, c->worker_id);
     log_line("worker %llu (%s) disconnected", (unsigned long long)c->worker_id, c->name);
   }
@@ -487,7 +511,18 @@ int cv_worker_server_poll(cv_worker_server *s, int timeout_ms) {
   int n = poll(s->fds, polled + 1, timeout_ms);
   if (n < 0 && errno != EINTR) return CV_EIO;
   uint64_t now = now_ms();
-  for (size_t i = 0; n > 0 && i < polled; i++) {
+  /* A round reads for at most READ_BUDGET_S, starting after where the last
+   * one stopped: with many workers sending results at once, the daemon's
+   * loop still comes round to HTTP every few ms, and every worker gets its
+   * turn. What is left unread stays readable for the next round. */
+  double started = cv__monotonic_seconds();
+  size_t first = polled ? s->next_reader % polled : 0;
+  for (size_t k = 0; n > 0 && k < polled; k++) {
+    size_t i = (first + k) % polled;
+    if (k && cv__monotonic_seconds() - started > READ_BUDGET_S) {
+      s->next_reader = i;
+      break;
+    }
     conn *c = &s->conns[i];
     short re = s->fds[i + 1].revents;
     if (re & (POLLIN | POLLHUP | POLLERR)) on_readable(s, c, now);

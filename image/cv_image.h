@@ -87,6 +87,13 @@ int cv_image_from_moments(cv_image *img, const cv_moments *m, cv_error *err);
  * pixel; label names the file in messages (may be NULL). */
 int cv_film_from_image(cv_film *f, const cv_image *img, const char *label, cv_error *err);
 
+/* Writes linear RGB (3 floats per pixel, row 0 at the top) as an 8-bit
+ * sRGB PNG: scaled by 2^exposure, clamped to [0, 1] (no tone curve: a
+ * preview that shows the render as a display would), encoded with the
+ * sRGB transfer function. Written to a temporary file and renamed. */
+int cv_png_write_srgb(const char *path, int width, int height, const float *rgb, float exposure,
+                      cv_error *err);
+
 /* Reads a Radiance RGBE (.hdr) file into linear float RGB, 3 floats per
  * pixel, row 0 at the top. *rgb is new (free()). */
 int cv_hdr_read(const char *path, int *width, int *height, float **rgb, cv_error *err);

@@ -24,10 +24,15 @@ c_tests = []
 c_tests += [['test_moments', 'unit', [], 30]]
 c_tests += [['test_auth', 'unit', [auth_dep], 60]]
 c_tests += [['test_wire', 'unit', [], 60]]
+c_tests += [['test_tar', 'unit', [], 60]]
+c_tests += [['test_tar_write', 'unit', [tar_write_dep], 30]]
+c_tests += [['test_scene_upload', 'unit', [scene_upload_dep], 120]]
 c_tests += [['test_merge', 'unit', [merge_dep], 120]]
 c_tests += [['test_farm_flow', 'unit', [farm_dep], 120]]
 c_tests += [['test_worker_server', 'unit', [farm_dep], 120]]
+c_tests += [['test_job_spec', 'unit', [farm_dep], 30]]
 c_tests += [['test_scheduler', 'unit', [scheduler_dep], 120]]
+c_tests += [['test_store', 'unit', [store_dep], 60]]
 
 # --- renderer core (worker/: integrator, BSDF, lights, environment) ---
 c_tests += [['test_bsdf', 'unit', [], 60]]
@@ -42,6 +47,7 @@ c_tests += [['test_textures', 'unit', [png_dep, jpeg_dep], 30]]
 
 # --- glTF (worker/scene_gltf.c) ---
 c_tests += [['test_gltf_loader', 'unit', [], 60]]
+c_tests += [['test_scene_confine', 'unit', [], 60]]
 c_tests += [['test_obj_gltf_pair', 'accuracy', [], 120]]
 # (glTF tests go here)
 

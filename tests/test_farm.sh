@@ -6,7 +6,8 @@
 # again); a worker with the wrong secret is refused (and logged) while the
 # coordinator goes on serving the others; garbage bytes and a truncated frame
 # on the worker port close only that connection; a coordinator killed with
-# SIGKILL mid-job resumes from its last pass checkpoint when started again.
+# SIGKILL mid-job resumes from its last pass checkpoint when started again,
+# for a fixed sample count and for an error goal.
 set -euo pipefail
 build=${CV_BUILD_DIR:-$(cd "$(dirname "$0")/../build" && pwd)}
 converged=$build/daemon/converged
@@ -14,12 +15,13 @@ worker=$build/worker/converge-worker
 [ -x "$converged" ] && [ -x "$worker" ] || { echo "missing $converged or $worker"; exit 1; }
 work=$(mktemp -d)
 pids=()
+victims=()
 cleanup() {
   for p in "${pids[@]}"; do kill -9 "$p" 2>/dev/null || true; done
   rm -rf "$work"
 }
 trap cleanup EXIT
-fail() { echo "FAIL: $*"; for f in "$work"/*.log; do echo "--- $f"; tail -n 20 "$f"; done; exit 1; }
+fail() { echo "FAIL: $*"; for f in "$work"/coord*.log; do echo "--- $f"; tail -n 20 "$f"; done; exit 1; }
 
 job_args=(--run-job cornell-box --spp 128 --width 128 --height 96 --tile 16 --unit-spp 8
           --pass-spp 32 --seed 3 --heartbeat-ms 200 --lease-ms 1500)
@@ -86,19 +88,28 @@ grep -q 'bad frame: not a converge frame' "$work/coord-three.log" || fail "garba
 echo "three workers: $(grep 'done' "$work/coord-three.log" | tail -1)"
 cmp "$work/one.exr" "$work/three.exr" || fail "1 and 3 workers gave different files"
 
-# --- a worker killed mid-job: its units go to the other one ---
+# --- workers killed mid-job, twice, at random points: their units go to
+# the others ---
 start_coordinator killed
-start_worker killed 1
-victim=$last_worker
-start_worker killed 2
+for i in 1 2 3; do start_worker killed "$i"; victims+=("$last_worker"); done
 for _ in $(seq 200); do
   grep -q 'connected' "$work/coord-killed.log" && break
   sleep 0.02
 done
-sleep 0.3
-kill -9 "$victim" 2>/dev/null || true
+# The first dies a random moment after the first checkpoint, the second
+# after the second: mid-job whatever the machine's speed.
+for v in 0 1; do
+  for _ in $(seq 1000); do
+    grep -q "pass $((v + 1)) ([0-9]* spp) checkpointed" "$work/coord-killed.log" && break
+    sleep 0.01
+  done
+  sleep "0.0$((RANDOM % 10))"
+  grep -q 'pass 4 (128 spp) checkpointed' "$work/coord-killed.log" && fail "the job ended before kill $v"
+  kill -9 "${victims[$v]}" 2>/dev/null || true
+done
 wait_coordinator killed
 cmp "$work/one.exr" "$work/killed.exr" || fail "a killed worker changed the result"
+grep -q 'done: .* [1-9][0-9]* reassigned' "$work/coord-killed.log" || fail "no unit was handed out again"
 echo "killed worker: $(grep 'done' "$work/coord-killed.log" | tail -1)"
 
 # --- the coordinator killed mid-job and started again: it resumes from its
@@ -122,12 +133,53 @@ grep -q 'pass 4 (128 spp) checkpointed' "$work/coord-restart-1.log" && fail "the
 cpid=$!
 pids+=("$cpid")
 wait_coordinator restart
-resumed=$(sed -n 's/.*resuming the job from its checkpoint at \([0-9]*\) spp.*/\1/p' "$work/coord-restart-2.log")
+resumed=$(sed -n 's/.*resumed from its checkpoint at \([0-9]*\) spp.*/\1/p' "$work/coord-restart-2.log")
 [ -n "$resumed" ] && [ "$resumed" -ge 32 ] || fail "the restarted coordinator did not resume"
 first=$(sed -n 's/.*pass [0-9]* (\([0-9]*\) spp) checkpointed.*/\1/p' "$work/coord-restart-2.log" | head -1)
 [ "$first" -gt "$resumed" ] || fail "a completed pass was rendered again"
 cmp "$work/one.exr" "$work/restart.exr" || fail "the resumed job gave a different file"
 echo "restarted coordinator: resumed at $resumed spp; $(grep 'done' "$work/coord-restart-2.log" | tail -1)"
+
+# --- the same for a job to an error goal: killed after its first decision,
+# in the middle of the next pass, and restarted, it makes the same decisions
+# (from the stored passes) and gives the same file. ---
+goal_args=(--run-job cornell-box --goal relmse=0.0005 --width 96 --height 64 --tile 16
+           --unit-spp 8 --pass-spp 32 --seed 4 --heartbeat-ms 200 --lease-ms 1500)
+fixed=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+"$converged" --state "$work/state-goal-a" --workers-listen "127.0.0.1:$fixed" "${goal_args[@]}" \
+  -o "$work/goal-a.exr" 2>"$work/coord-goal-a.log" &
+cpid=$!
+pids+=("$cpid")
+for _ in $(seq 100); do grep -q '(port' "$work/coord-goal-a.log" && break; sleep 0.05; done
+"$worker" --coordinator "127.0.0.1:$fixed" --secret-file "$work/state-goal-a/worker-secret" \
+  --threads 2 --cache "$work/cache-goal" --name wg --once 2>"$work/worker-goal-a.log" &
+pids+=("$!")
+wait_coordinator goal-a
+passes=$(grep -c 'spp, relMSE' "$work/coord-goal-a.log")
+[ "$passes" -ge 2 ] || fail "the goal job decided only $passes time(s): not a test of resuming"
+restart_args=(--state "$work/state-goal-b" --workers-listen "127.0.0.1:$fixed" "${goal_args[@]}"
+              -o "$work/goal-b.exr")
+"$converged" "${restart_args[@]}" 2>"$work/coord-goal-b1.log" &
+cpid=$!
+pids+=("$cpid")
+for _ in $(seq 100); do grep -q '(port' "$work/coord-goal-b1.log" && break; sleep 0.05; done
+"$worker" --coordinator "127.0.0.1:$fixed" --secret-file "$work/state-goal-b/worker-secret" \
+  --threads 2 --cache "$work/cache-goal" --name wg 2>"$work/worker-goal-b.log" &
+pids+=("$!")
+# Killed once the second pass has a checkpoint past the first decision.
+for _ in $(seq 1000); do grep -q 'pass 3 (96 spp) checkpointed' "$work/coord-goal-b1.log" && break; sleep 0.01; done
+kill -9 "$cpid"
+wait "$cpid" 2>/dev/null || true
+grep -q 'rendering on' "$work/coord-goal-b1.log" || fail "the goal job was killed before its first decision"
+grep -q 'goal met\|sample cap' "$work/coord-goal-b1.log" && fail "the goal job finished before the kill"
+"$converged" "${restart_args[@]}" 2>"$work/coord-goal-b2.log" &
+cpid=$!
+pids+=("$cpid")
+wait_coordinator goal-b
+grep -q 'resumed from its checkpoint at [0-9]* spp (1 passes analysed)' "$work/coord-goal-b2.log" ||
+  fail "the restarted goal job did not resume after its first decision"
+cmp "$work/goal-a.exr" "$work/goal-b.exr" || fail "the resumed goal job gave a different file"
+echo "goal job: $(grep 'done' "$work/coord-goal-b2.log" | tail -1)"
 
 # The files are real EXRs another tool reads.
 if command -v exrheader >/dev/null; then exrheader "$work/one.exr" >/dev/null || fail "exrheader"; fi

@@ -48,13 +48,13 @@ for _ in $(seq 100); do
   sleep 0.05
 done
 request GET /api/workers 200 | grep -q '"cores":1' || fail "the worker is not listed"
-request GET /api/jobs 200 | grep -q '"state":"running"' || fail "no running job listed"
 for _ in $(seq 200); do
   done_spp=$(request GET /api/jobs/1 200 | sed -n 's/.*"spp_done":\([0-9]*\).*/\1/p')
   [ "${done_spp:-0}" -gt 0 ] && break
   sleep 0.05
 done
 [ "${done_spp:-0}" -gt 0 ] || fail "the job made no progress"
+request GET /api/jobs 200 | grep -q '"state":"running"' || fail "no running job listed"
 request GET /metrics 200 | grep -q '^converged_workers 1$' || fail "metrics: workers"
 request GET /metrics 200 | grep -q '^converged_units_merged_total [1-9]' || fail "metrics: units"
 
@@ -102,19 +102,31 @@ request POST /api/jobs 400 "${auth[@]}" --data '{"scene":"cornell-box","spp":4,"
 request POST /api/jobs 400 "${auth[@]}" --data '{"scene":"cornell-box","spp":99999999999}' |
   grep -q "'spp' must be" || fail "huge spp"
 request POST /api/jobs 400 "${auth[@]}" --data '{"spp":4}' | grep -q "'scene'" || fail "no scene"
-request POST /api/jobs 400 "${auth[@]}" --data '{"scene":"cornell-box"}' | grep -q "'spp' is required" ||
-  fail "no spp"
-request POST /api/jobs 400 "${auth[@]}" --data '{"scene":"cornell-box","goal":{"metric":"relmse","max":0.01}}' |
-  grep -q 'goals are not served' || fail "goal"
+request POST /api/jobs 400 "${auth[@]}" --data '{"scene":"cornell-box"}' |
+  grep -q "'spp' or 'goal' is required" || fail "no spp"
+request POST /api/jobs 400 "${auth[@]}" --data '{"scene":"cornell-box","goal":"relmse=-1"}' |
+  grep -q 'goal' || fail "negative goal"
+request POST /api/jobs 400 "${auth[@]}" --data '{"scene":"cornell-box","goal":{"metric":"rmse","max":1}}' |
+  grep -q 'metric.* must be' || fail "unknown goal metric"
+request POST /api/jobs 400 "${auth[@]}" --data '{"scene":"cornell-box","spp":4,"max_seconds":5}' |
+  grep -q "'max_seconds' needs a 'goal'" || fail "time cap without a goal"
+request POST /api/jobs 400 "${auth[@]}" --data '{"scene":"cornell-box","spp":4,"camera":{"position":[0,1,2]}}' |
+  grep -q "both 'position' and 'target'" || fail "half a camera"
+request POST /api/jobs 400 "${auth[@]}" --data '{"scene":"cornell-box","spp":4,"camera":{"position":[0,1,"x"],"target":[0,0,0]}}' |
+  grep -q "camera.position" || fail "bad camera position"
+request POST /api/jobs 400 "${auth[@]}" --data '{"scene":"cornell-box","spp":4,"camera":{"fov":200}}' |
+  grep -q "camera.fov" || fail "bad field of view"
 request POST /api/jobs 404 "${auth[@]}" --data '{"scene":"teapot","spp":4}' |
   grep -q 'no built-in scene' || fail "unknown built-in"
 request POST /api/jobs 404 "${auth[@]}" --data "{\"scene\":\"$(printf 'ab%.0s' $(seq 32))\",\"spp\":4}" |
   grep -q 'no scene of that hash' || fail "unknown hash"
 head -c 70000 /dev/zero | tr '\0' ' ' >"$work/big.json"
-request POST /api/jobs 413 "${auth[@]}" --data-binary @"$work/big.json" | grep -q '64 KiB' || fail "oversized body"
+request POST /api/jobs 413 "${auth[@]}" --data-binary @"$work/big.json" | grep -q 'over the limit' ||
+  fail "oversized body"
 request GET /api/jobs 200 | grep -q '"jobs":\[\]' || fail "a refused job was stored"
 request POST /api/jobs 201 "${auth[@]}" --data "$job" | grep -q '"id":1' || fail "submit"
-request GET /api/jobs/1/result.exr 409 | grep -q 'not done' || fail "result before done"
+request GET /api/jobs/1/result.exr 409 | grep -q 'when it is done' || fail "result before done"
+request GET /api/jobs/1/preview.png 409 | grep -q 'first analysed pass' || fail "preview before a pass"
 "$build/worker/converge-worker" --coordinator "127.0.0.1:$wport" --secret-file \
   "$work/state2/worker-secret" --threads 1 --cache "$work/cache2" --name w2 2>"$work/worker2.log" &
 pids+=("$!")
@@ -136,6 +148,130 @@ p3=$(sed -n 's/.*(port \([0-9]*\)).*/\1/p' "$work/coord3.log" | head -1)
 pids+=("$!")
 wait "$c3" || fail "the --run-job render failed"
 cmp "$work/fetched.exr" "$work/direct.exr" || fail "the fetched EXR differs from the --run-job one"
+curl -s -f -o "$work/preview.png" "$api/api/jobs/1/preview.png" || fail "preview"
+python3 - "$work/preview.png" <<'PY' || fail "the preview is not a 64x48 PNG"
+import struct, sys
+data = open(sys.argv[1], 'rb').read()
+assert data[:8] == b'\x89PNG\r\n\x1a\n', 'signature'
+w, h = struct.unpack('>II', data[16:24])
+assert (w, h) == (64, 48), (w, h)
+PY
+
+# --- a job to an error goal: passes until the estimate meets it, the
+# history and the estimate in the job, the result's attributes say why it
+# stopped ---
+goal_job='{"scene":"cornell-box","goal":"relmse=0.002","spp":2048,"width":64,"height":48,"tile":16,"unit_spp":8,"pass_spp":32,"seed":5}'
+request POST /api/jobs 201 "${auth[@]}" --data "$goal_job" | grep -q '"goal":"relmse<=0.002, max 2048 spp"' ||
+  fail "goal job"
+for _ in $(seq 600); do
+  request GET /api/jobs/2 200 | grep -q '"state":"done"' && break
+  sleep 0.05
+done
+request GET /api/jobs/2 200 >"$work/goal.json"
+python3 - "$work/goal.json" <<'PY' || fail "goal job: $(cat "$work/goal.json")"
+import json, sys
+j = json.load(open(sys.argv[1]))
+assert j['state'] == 'done' and j['stop_reason'] == 'goal met', j['state']
+e = j['estimate']
+assert e['goal_value'] + 2 * e['goal_se'] <= 0.002, e
+assert len(j['passes']) >= 1 and j['passes'][-1]['spp'] == j['spp_done']
+assert j['outputs']['result'] == '/api/jobs/2/result.exr'
+PY
+curl -s -f -o "$work/goal.exr" "$api/api/jobs/2/result.exr" || fail "fetch the goal job"
+if command -v exrheader >/dev/null; then
+  exrheader "$work/goal.exr" | grep -q 'goal met' || fail "the result does not say why it stopped"
+  exrheader "$work/goal.exr" | grep -q 'error.Y' || fail "the result has no error map"
+fi
+
+# --- a camera override: the same scene from elsewhere is another image ---
+cam_job='{"scene":"cornell-box","spp":8,"width":32,"height":32,"tile":16,"unit_spp":8,"camera":{"position":[0.5,1,2.5],"target":[0,1,0],"fov":50}}'
+request POST /api/jobs 201 "${auth[@]}" --data "$cam_job" >/dev/null
+plain_job='{"scene":"cornell-box","spp":8,"width":32,"height":32,"tile":16,"unit_spp":8}'
+request POST /api/jobs 201 "${auth[@]}" --data "$plain_job" >/dev/null
+for id in 3 4; do
+  for _ in $(seq 400); do request GET /api/jobs/$id 200 | grep -q '"state":"done"' && break; sleep 0.05; done
+  curl -s -f -o "$work/cam-$id.exr" "$api/api/jobs/$id/result.exr" || fail "camera job $id"
+done
+cmp -s "$work/cam-3.exr" "$work/cam-4.exr" && fail "the camera override changed nothing"
+
+# --- scene uploads: a .glb and a tar of an OBJ folder are stored by hash
+# and rendered; a tar climbing out, a broken scene and an oversized upload
+# are refused, with nothing stored ---
+glb=$CV_SHARED_SCENES/cornell-box-emissive-gltf/CornellBox.glb
+request POST /api/scenes 401 --data-binary @"$glb" -H 'Content-Type: model/gltf-binary' >/dev/null
+request POST /api/scenes 201 -H "Authorization: Bearer $token" -H 'Content-Type: model/gltf-binary' \
+  --data-binary @"$glb" >"$work/scene.json"
+hash=$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["scene"])' "$work/scene.json")
+[ "$hash" = "$(sha256sum "$glb" | cut -d' ' -f1)" ] || fail "the scene hash is not the SHA-256 of its bytes"
+request POST /api/scenes 200 -H "Authorization: Bearer $token" -H 'Content-Type: model/gltf-binary' \
+  --data-binary @"$glb" | grep -q "$hash" || fail "the same upload again"
+request POST /api/scenes 415 -H "Authorization: Bearer $token" -H 'Content-Type: text/plain' \
+  --data-binary @"$glb" | grep -q 'gltf-binary' || fail "an upload of an unknown type"
+obj_dir=$CV_SHARED_SCENES/embree-cornell-box
+tar -cf "$work/obj.tar" -C "$obj_dir" cornell_box.obj cornell_box.mtl cornell_box.ecs
+request POST /api/scenes 201 -H "Authorization: Bearer $token" -H 'Content-Type: application/x-tar' \
+  --data-binary @"$work/obj.tar" >"$work/obj.json"
+obj_hash=$(python3 -c 'import json,sys; print(json.load(open(sys.argv[1]))["scene"])' "$work/obj.json")
+python3 - "$work/evil.tar" <<'PY'
+import io, sys, tarfile
+with tarfile.open(sys.argv[1], 'w', format=tarfile.USTAR_FORMAT) as t:
+    for name in ('scene.obj', '../escaped.txt'):
+        data = b'v 0 0 0\n'
+        info = tarfile.TarInfo(name)
+        info.size = len(data)
+        t.addfile(info, io.BytesIO(data))
+PY
+python3 - "$work/absolute.tar" <<'PY'
+import io, sys, tarfile
+with tarfile.open(sys.argv[1], 'w', format=tarfile.GNU_FORMAT) as t:
+    data = b'v 0 0 0\n'
+    info = tarfile.TarInfo('/tmp/converge-absolute.obj')
+    info.size = len(data)
+    t.addfile(info, io.BytesIO(data))
+PY
+request POST /api/scenes 400 -H "Authorization: Bearer $token" -H 'Content-Type: application/x-tar' \
+  --data-binary @"$work/evil.tar" | grep -q '\.\.' || fail "a tar with ../ was not refused"
+[ -e "$work/state2/escaped.txt" ] || [ -e "$work/escaped.txt" ] && fail "a tar member landed outside"
+request POST /api/scenes 400 -H "Authorization: Bearer $token" -H 'Content-Type: application/x-tar' \
+  --data-binary @"$work/absolute.tar" | grep -q 'absolute' || fail "a tar with an absolute path was not refused"
+[ -e /tmp/converge-absolute.obj ] && fail "an absolute tar member was written"
+head -c 3000 /dev/urandom >"$work/broken.glb"
+request POST /api/scenes 400 -H "Authorization: Bearer $token" -H 'Content-Type: model/gltf-binary' \
+  --data-binary @"$work/broken.glb" >/dev/null
+[ "$(ls "$work/state2/scenes" | grep -c '^[0-9a-f]\{64\}$')" = 2 ] || fail "a refused upload was stored"
+ls -a "$work/state2/scenes" | grep -q '^\.upload' && fail "an upload left a temporary folder"
+for s in "$hash" "$obj_hash"; do
+  request POST /api/jobs 201 "${auth[@]}" --data "{\"scene\":\"$s\",\"spp\":8,\"width\":32,\"height\":32,\"tile\":16,\"unit_spp\":8}" >/dev/null
+done
+for id in 5 6; do
+  for _ in $(seq 600); do request GET /api/jobs/$id 200 | grep -q '"state":"done"' && break; sleep 0.05; done
+  request GET /api/jobs/$id 200 | grep -q '"state":"done"' || fail "the job of uploaded scene $id: $(cat "$work/body")"
+done
+
+# --- a restart keeps every job (sqlite): listed, their files served; a
+# smaller upload limit (9500 bytes: the folder below fits, the 10 KB glb
+# does not) refuses the same scene with 413 ---
+kill "$cpid"
+wait "$cpid" || fail "the coordinator did not stop cleanly on SIGTERM"
+"$build/daemon/converged" --state "$work/state2" --workers-listen 127.0.0.1:0 --http 127.0.0.1:0 \
+  --max-upload-bytes 9500 2>"$work/coord2b.log" &
+cpid=$!
+pids+=("$cpid")
+for _ in $(seq 100); do grep -q 'http port' "$work/coord2b.log" && break; sleep 0.05; done
+wport=$(sed -n 's/.*(port \([0-9]*\)).*/\1/p' "$work/coord2b.log" | head -1)
+hport=$(sed -n 's/.*(http port \([0-9]*\)).*/\1/p' "$work/coord2b.log" | head -1)
+api=http://127.0.0.1:$hport
+"$build/worker/converge-worker" --coordinator "127.0.0.1:$wport" --secret-file \
+  "$work/state2/worker-secret" --threads 1 --cache "$work/cache2" --name w3 2>"$work/worker3.log" &
+pids+=("$!")
+[ "$(request GET /api/jobs 200 | grep -o '"state":"done"' | wc -l)" = 6 ] ||
+  fail "the restarted daemon does not list the 6 done jobs: $(cat "$work/body")"
+curl -s -f -o "$work/refetched.exr" "$api/api/jobs/1/result.exr" || fail "fetch after a restart"
+cmp "$work/fetched.exr" "$work/refetched.exr" || fail "the result changed over a restart"
+request POST /api/scenes 413 -H "Authorization: Bearer $token" -H 'Content-Type: model/gltf-binary' \
+  --data-binary @"$glb" | grep -q 'over the limit' || fail "an oversized upload"
+request POST /api/jobs 201 "${auth[@]}" --data "{\"scene\":\"$hash\",\"spp\":8,\"width\":16,\"height\":16,\"tile\":16}" |
+  grep -q '"id":7' || fail "a job of a stored scene after the restart (ids go on)"
 
 # --- the converge client: submit, status, wait, fetch, cancel ---
 cli=$build/cli/converge
@@ -151,14 +287,35 @@ set +e
 set -e
 id=$(CONVERGE_TOKEN_FILE="$work/state2/token" "$cli" submit cornell-box --spp 32 --width 64 \
   --height 48 --seed 3)
-[ "$id" = 2 ] || fail "submit printed '$id', expected 2"
+[ "$id" = 8 ] || fail "submit printed '$id', expected 8"
 "$cli" wait "$id" >"$work/wait.out" 2>/dev/null || fail "wait"
-grep -q "job 2: done, 32 of 32 spp" "$work/wait.out" || fail "wait: $(cat "$work/wait.out")"
-"$cli" status | grep -c '^job ' | grep -q '^2$' || fail "status lists both jobs"
+grep -q "job 8: done, 32 of 32 spp" "$work/wait.out" || fail "wait: $(cat "$work/wait.out")"
+"$cli" status | grep -c '^job ' | grep -q '^8$' || fail "status lists all 8 jobs"
 "$cli" fetch "$id" -o "$work/cli.exr" 2>/dev/null || fail "fetch"
 command -v exrheader >/dev/null && { exrheader "$work/cli.exr" >/dev/null || fail "exrheader"; }
 "$cli" status 99 2>"$work/cli.err" && fail "status of an unknown job succeeded"
 grep -q 'HTTP 404: no job 99' "$work/cli.err" || fail "status 99: no reason given"
 "$cli" --token-file "$work/state2/token" cancel "$id" 2>"$work/cli.err" && fail "cancelled a done job"
 grep -q 'HTTP 409' "$work/cli.err" || fail "cancel of a done job: no reason given"
+# Uploads and goals from the client: a folder is tarred (the same bytes
+# each time, so the same hash: "stored already" the second time), a .glb is
+# sent as itself; a goal job waits to "goal met"; the preview is fetched.
+export CONVERGE_TOKEN_FILE="$work/state2/token"
+id=$("$cli" submit "$CV_SHARED_SCENES/embree-cornell-box" --spp 8 --width 32 --height 32 2>"$work/up1.err") ||
+  fail "submit of a folder: $(cat "$work/up1.err")"
+grep -q 'uploading .*embree-cornell-box (4 files' "$work/up1.err" || fail "folder upload: $(cat "$work/up1.err")"
+"$cli" submit "$CV_SHARED_SCENES/embree-cornell-box/cornell_box.obj" --spp 8 --width 32 --height 32 \
+  2>"$work/up2.err" >/dev/null || fail "submit of an .obj"
+grep -q 'stored already' "$work/up2.err" || fail "the same folder uploaded twice is not one scene"
+"$cli" wait "$id" >/dev/null 2>&1 || fail "wait for the uploaded folder's job"
+gid=$("$cli" submit cornell-box --goal relmse=0.005 --spp 1024 --width 48 --height 48 2>/dev/null) ||
+  fail "submit --goal"
+"$cli" wait "$gid" >"$work/gwait.out" 2>/dev/null || fail "wait for the goal job"
+grep -q "job $gid: done, .* stop: goal met" "$work/gwait.out" || fail "goal job: $(cat "$work/gwait.out")"
+"$cli" status "$gid" | grep -q 'predicted' || fail "status ID shows no pass table"
+"$cli" fetch "$gid" --preview -o "$work/cli.png" 2>/dev/null || fail "fetch --preview"
+head -c 8 "$work/cli.png" | od -An -c | grep -q 'P   N   G' || fail "the fetched preview is not a PNG"
+# Without the token, an oversized upload is refused for the token (401), not
+# its size: nothing of a write without the token is read into memory.
+request POST /api/scenes 401 -H 'Content-Type: model/gltf-binary' --data-binary @"$glb" >/dev/null
 echo "test_http: all passed"

@@ -2,7 +2,9 @@
  * gradient plus Gaussian noise added through the real moment updates):
  * a fixed sample count is one pass; an easy goal stops at the first
  * decision; an unreachable one runs into its sample cap in growing passes
- * of at most 4x; cancel stops; misuse is refused. */
+ * of at most 4x; cancel stops; a loop restored from a job's history
+ * (the daemon after a restart) decides as the uninterrupted one; misuse is
+ * refused. */
 #include "cv_pass_loop.h"
 #include "cv_test.h"
 
@@ -71,7 +73,60 @@ static cv_stop_reason run(const cv_goal *goal, size_t *passes, int cancel_after)
   return why;
 }
 
+/* Two passes on one loop; a second loop restored from its history and
+ * planned end must plan and decide the same from there on. */
+static void test_restore(void) {
+  cv_goal hard = {.metric = CV_GOAL_RELMSE, .max = 1e-12, .max_spp = 3000};
+  cv_pass_loop_config cfg = {.width = W, .height = H, .goal = hard, .threads = 1};
+  cv_pass_loop *a, *b;
+  cv_error err = {0};
+  ASSERT_OK(cv_pass_loop_new(&cfg, &a, &err));
+  ASSERT_OK(cv_pass_loop_new(&cfg, &b, &err));
+  cv_moments m;
+  ASSERT_OK(cv_moments_init(&m, 0, 0, W, H));
+  uint32_t begin, end, begin_b, end_b;
+  for (int pass = 0; pass < 2; pass++) {
+    ASSERT_TRUE(cv_pass_loop_next(a, &begin, &end));
+    render(&m, begin, end);
+    ASSERT_OK(cv_pass_loop_finish(a, &m, 0.01, &err));
+  }
+  const cv_pass_record *h;
+  ASSERT_EQ(cv_pass_loop_history(a, &h), 2);
+  cv_pass_record saved[2];
+  memcpy(saved, h, sizeof saved);
+  uint32_t planned = cv_pass_loop_planned_end(a);
+  ASSERT_TRUE(planned > saved[1].spp);
+  /* Refused: a pass end that is not after the history, a history out of
+   * order. */
+  ASSERT_EQ(cv_pass_loop_restore(b, saved, 2, saved[1].spp, &err), CV_EINVAL);
+  cv_pass_record swapped[2] = {saved[1], saved[0]};
+  cv_error_clear(&err);
+  ASSERT_EQ(cv_pass_loop_restore(b, swapped, 2, planned, &err), CV_EINVAL);
+  ASSERT_OK(cv_pass_loop_restore(b, saved, 2, planned, &err));
+  cv_error_clear(&err);
+  ASSERT_EQ(cv_pass_loop_restore(b, saved, 2, planned, &err), CV_EINVAL); /* twice */
+  for (int pass = 0; pass < 2; pass++) {
+    ASSERT_TRUE(cv_pass_loop_next(a, &begin, &end));
+    ASSERT_TRUE(cv_pass_loop_next(b, &begin_b, &end_b));
+    ASSERT_EQ(begin, begin_b);
+    ASSERT_EQ(end, end_b);
+    render(&m, begin, end);
+    ASSERT_OK(cv_pass_loop_finish(a, &m, 0.01, &err));
+    ASSERT_OK(cv_pass_loop_finish(b, &m, 0.01, &err));
+    const cv_pass_record *ha, *hb;
+    size_t na = cv_pass_loop_history(a, &ha), nb = cv_pass_loop_history(b, &hb);
+    ASSERT_EQ(na, nb);
+    ASSERT_TRUE(ha[na - 1].goal_value == hb[nb - 1].goal_value);
+    ASSERT_EQ(ha[na - 1].predicted_spp, hb[nb - 1].predicted_spp);
+    ASSERT_EQ(cv_pass_loop_planned_end(a), cv_pass_loop_planned_end(b));
+  }
+  cv_moments_free(&m);
+  cv_pass_loop_release(a);
+  cv_pass_loop_release(b);
+}
+
 int main(void) {
+  test_restore();
   size_t passes;
   cv_goal fixed = {.metric = CV_GOAL_SPP, .max_spp = 24};
   ASSERT_EQ(run(&fixed, &passes, 0), CV_STOP_SAMPLE_CAP);

@@ -42,9 +42,15 @@ typedef struct cv_scene_options {
   float env_color[3];   /* CV_ENV_CONSTANT radiance or CV_ENV_MAP scale; default 1 */
   const char *env_path; /* borrowed, for CV_ENV_MAP */
   int embree_threads;   /* threads for the BVH build; 0 = all cores */
+  /* Borrowed. Non-NULL: the scene file and every file it names must resolve
+   * inside this folder (no absolute names, no '..' component, no symbolic
+   * link leading out), else CV_EINVAL; for scenes from the network. NULL =
+   * no limit (local renders of the user's own files). env_path is exempt:
+   * the caller chose it, not the scene. */
+  const char *confine_dir;
 } cv_scene_options;
 
-/* Defaults: first camera, auto environment, scale 1. */
+/* Defaults: first camera, auto environment, scale 1, no confinement. */
 void cv_scene_options_default(cv_scene_options *opt);
 
 /* Loads `path_or_name`: a built-in scene name ("cornell-box"), an .obj, a

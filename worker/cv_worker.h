@@ -100,24 +100,42 @@ int cv__link_handshake(cv__link *l, const cv_auth_key *key, uint16_t cores, cons
 
 /* ---- scene_cache.c ---- */
 
-/* Checks a unit's scene entry: a plain file name (no '/', not starting with
- * '.'). Returns 0 or CV_EINVAL with err. */
+/* Checks a unit's scene entry (PROTOCOL.md, "Scenes"; cv_tar_entry_parse):
+ * a plain file name (no '/', not starting with '.'), or "scene.tar/PATH"
+ * with every component of PATH checked. Returns 0 or CV_EINVAL with err. */
 int cv__entry_check(const char *entry, cv_error *err);
+
+/* A unit's camera override: the scene's camera with its position, the
+ * direction to target, and optionally its up and field of view replaced. */
+typedef struct cv__unit_camera {
+  int set; /* a "camera" object was given */
+  float position[3], target[3];
+  int has_up, has_fov;
+  float up[3], fov; /* fov: vertical, degrees */
+} cv__unit_camera;
 
 /* The scene options of a unit, parsed from its JSON text. */
 typedef struct cv__unit_options {
   int camera_index;
-  cv_environment_kind environment; /* CV_ENV_AUTO, CV_ENV_NONE or CV_ENV_SKY */
+  cv_environment_kind environment; /* CV_ENV_AUTO, NONE, SKY or CONSTANT */
+  float env_color[3];              /* CV_ENV_CONSTANT radiance; default 1 */
+  cv__unit_camera camera;
 } cv__unit_options;
 
 /* Parses a unit's scene options (borrowed JSON text; "" means none): an
- * object with optional "camera_index" (integer >= 0) and "environment"
- * ("auto", "none" or "sky"). Returns 0, or CV_EPARSE / CV_EINVAL with err
- * naming the key or the JSON error. */
+ * object with optional "camera_index" (integer >= 0), "environment"
+ * ("auto", "none", "sky" or "constant"), "env_color" ([r, g, b], finite,
+ * >= 0; only with "constant") and "camera" ({"position": [x, y, z],
+ * "target": [x, y, z], "up": [x, y, z] (optional), "fov": degrees in
+ * (0, 180) (optional)}). Returns 0, or CV_EPARSE / CV_EINVAL with err naming
+ * the key or the JSON error. */
 int cv__unit_options_parse(const char *json, cv__unit_options *out, cv_error *err);
 
-/* Scene files on disk, CACHE/<64 hex of hash>/<entry>, and the one download
- * in progress (into <entry>.part). Main-thread only. */
+/* Scene files on disk, and the one download in progress (into the blob's
+ * path + ".part"). A single-file scene's blob is CACHE/<64 hex of
+ * hash>/<entry>; an archive scene's ("scene.tar/PATH") is
+ * CACHE/<hex>/scene.tar, extracted once into CACHE/<hex>/files/. The
+ * download is main-thread only. */
 typedef struct cv__scene_cache {
   char *dir; /* CACHE, owned */
   int downloading;
@@ -135,15 +153,26 @@ int cv__cache_init(cv__scene_cache *c, const char *dir, cv_error *err);
 /* Aborts any download and frees c. */
 void cv__cache_free(cv__scene_cache *c);
 
-/* "CACHE/<hex>/<entry>" into buf (size bytes). Returns 0 or CV_ELIMIT. */
+/* The blob path of a scene (above) into buf (size bytes): the bytes the
+ * hash is of. The entry must have passed cv__entry_check. Returns 0 or
+ * CV_ELIMIT. */
 int cv__cache_path(const char *dir, const unsigned char hash[CV_WIRE_HASH_BYTES], const char *entry,
                    char *buf, size_t size);
 
-/* 1 if the scene file is cached with the expected size, else 0. */
+/* 1 if the scene's blob is cached with the expected size, else 0. */
 int cv__cache_has(const cv__scene_cache *c, const unsigned char hash[CV_WIRE_HASH_BYTES],
                   const char *entry, uint64_t bytes);
 
-/* Starts receiving a scene of total bytes into CACHE/<hex>/<entry>.part.
+/* The file to load for a cached scene into path (size bytes): the blob of
+ * a single-file scene; for an archive scene CACHE/<hex>/files/PATH, after
+ * extracting the blob there if not done yet (cv_tar_extract into a fresh
+ * folder, renamed to files/ when complete, so files/ is whole or absent).
+ * Render thread; no download of the same hash may be in progress. Returns
+ * 0, or the extraction's CV_E code with err. */
+int cv__cache_scene_file(const char *dir, const unsigned char hash[CV_WIRE_HASH_BYTES],
+                         const char *entry, char *path, size_t size, cv_error *err);
+
+/* Starts receiving a scene of total bytes into its blob path + ".part".
  * Returns 0, or CV_EIO / CV_ENOMEM with err. */
 int cv__cache_begin(cv__scene_cache *c, const unsigned char hash[CV_WIRE_HASH_BYTES],
                     const char *entry, uint64_t total, cv_error *err);
@@ -159,21 +188,33 @@ int cv__cache_chunk(cv__scene_cache *c, const cv_msg_scene_chunk *chunk, int *do
 /* Drops the download in progress, if any, and its .part file. */
 void cv__cache_abort(cv__scene_cache *c);
 
-/* The scene the render thread holds: loaded once per (hash, entry, options)
- * and kept for the next units of the same scene. Zero-initialise; one thread. */
+/* The scene the render thread holds: loaded once per (hash, entry,
+ * camera_index, environment, env_color) and kept for the next units of the
+ * same scene; a unit with another camera override only changes its camera.
+ * Zero-initialise; one thread. */
 typedef struct cv__loaded_scene {
   int valid; /* key below names a scene, or a failed load */
   unsigned char hash[CV_WIRE_HASH_BYTES];
   char entry[CV_WIRE_ENTRY_MAX + 1];
-  cv__unit_options options;
-  cv_scene *scene; /* NULL if the load failed */
+  cv__unit_options options; /* of the load; .camera: the override applied now */
+  cv_scene *scene;          /* NULL if the load failed */
+  cv_camera file_camera;    /* the scene's own camera, before any override */
   cv_error failure;
 } cv__loaded_scene;
 
+/* Errors of cv__loaded_scene_get beyond the load's own. */
+enum {
+  CV__SCENE_CAMERA_FAILED = 1, /* loaded, but the unit's camera is degenerate (err says why) */
+};
+
 /* The scene for a unit, loading it from the cache dir (borrowed) if the key
- * differs from the one held (which is freed first). A built-in scene arrives
- * as NAME.builtin holding NAME. *out is borrowed from ls. Returns 0, or the
- * load's CV_E code with err (remembered: the same key fails again at once). */
+ * differs from the one held (which is freed first), with the unit's camera
+ * override (options->camera) applied, or the scene's own camera if none. A
+ * built-in scene arrives as NAME.builtin holding NAME. *out is borrowed from
+ * ls. Returns 0; the load's CV_E code with err (remembered: the same key
+ * fails again at once); or CV__SCENE_CAMERA_FAILED with err (a camera that
+ * forms no view, such as one looking along the scene's up; the scene stays
+ * loaded for the next unit). */
 int cv__loaded_scene_get(cv__loaded_scene *ls, const char *cache_dir,
                          const unsigned char hash[CV_WIRE_HASH_BYTES], const char *entry,
                          const cv__unit_options *options, int threads, const cv_scene **out,

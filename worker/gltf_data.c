@@ -53,6 +53,7 @@ int cv__gltf_resolve_uri(cv__gltf *g, const char *uri, const char *what, char *o
       return cv__gltf_fail(g, CV_ELIMIT, "%s: path too long", what);
     n = (size_t)k;
   }
+  const size_t name_at = n;
   for (const char *q = uri; *q; q++) {
     int c = (unsigned char)*q;
     if (c == '%') {
@@ -66,7 +67,10 @@ int cv__gltf_resolve_uri(cv__gltf *g, const char *uri, const char *what, char *o
     out[n++] = (char)c;
   }
   out[n] = '\0';
-  return CV_OK;
+  /* Judged decoded, so "%2e%2e/" is the ".." it stands for. */
+  char label[128];
+  snprintf(label, sizeof label, "%s: uri '%.64s'", what, uri);
+  return cv__scene_path_confined(g->s, out + name_at, out, g->path, 0, label, g->err);
 }
 
 static int base64_value(int c) {

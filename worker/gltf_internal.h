@@ -108,7 +108,8 @@ int cv__gltf_read_file(cv__gltf *g, const char *file, uint64_t max_bytes, const 
 /* --- buffers and accessors (gltf_data.c) --- */
 
 /* Resolves uri (a relative path, percent-decoded) against g->dir into out.
- * Absolute paths and URI schemes other than data: are refused. */
+ * Absolute paths and URI schemes other than data: are refused, and with
+ * g->s->confine set, files outside it (cv__scene_path_confined). */
 int cv__gltf_resolve_uri(cv__gltf *g, const char *uri, const char *what, char *out,
                          size_t out_size);
 

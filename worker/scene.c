@@ -1,16 +1,20 @@
 /* scene.c: the scene's life cycle: construction helpers for the loaders,
  * validation and finalisation (bounds, default camera and environment, light
- * table, BVH), loading by file type, and release. */
+ * table, BVH), loading by file type, confinement of the files a scene names,
+ * and release. */
 #include "scene.h"
 
 #include "bvh.h"
 #include "environment.h"
 #include "lights.h"
 
+#include <errno.h>
+#include <limits.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 #include <strings.h>
+#include <sys/stat.h>
 
 void cv__material_default(cv_material *m) {
   memset(m, 0, sizeof *m);
@@ -247,6 +251,69 @@ int cv__scene_finalize(cv_scene *s, const cv_scene_options *opt, cv_error *err) 
   return cv__bvh_build(s, opt->embree_threads, &s->bvh, err);
 }
 
+/* --- confinement (cv_scene_options.confine_dir) --- */
+
+/* Why a name as written may not be followed, NULL if it may. */
+static const char *name_problem(const char *name) {
+  if (name[0] == '/') return "an absolute path";
+  for (const char *p = name; *p;) {
+    size_t k = strcspn(p, "/");
+    /* Any '..', even one that would stay inside: a rule with no
+     * arithmetic on paths has no corner cases. */
+    if (k == 2 && p[0] == '.' && p[1] == '.') return "'..' is not allowed";
+    p += k;
+    if (*p) p++;
+  }
+  return NULL;
+}
+
+static int is_inside(const char *real, const char *root) {
+  size_t n = strlen(root);
+  if (n == 1 && root[0] == '/') return 1;
+  return strncmp(real, root, n) == 0 && (real[n] == '\0' || real[n] == '/');
+}
+
+/* Where path really is: 1 inside root, 0 outside or behind a symbolic link
+ * that leads nowhere, 2 missing below a folder inside root. A missing path
+ * is judged by its deepest existing folder and the component below it, so a
+ * dangling link gives the same answer as one to a file outside. */
+static int locate(const char *path, const char *root) {
+  char real[PATH_MAX], buf[PATH_MAX];
+  if (realpath(path, real)) return is_inside(real, root);
+  size_t n = strlen(path);
+  if (n >= sizeof buf) return 0;
+  memcpy(buf, path, n + 1);
+  for (;;) {
+    char *slash = strrchr(buf, '/');
+    char child[PATH_MAX];
+    snprintf(child, sizeof child, "%s", buf);
+    const char *parent = ".";
+    if (slash == buf)
+      parent = "/";
+    else if (slash) {
+      *slash = '\0';
+      parent = buf;
+    }
+    if (realpath(parent, real)) {
+      if (!is_inside(real, root)) return 0;
+      struct stat st;
+      return lstat(child, &st) == 0 && S_ISLNK(st.st_mode) ? 0 : 2;
+    }
+    if (!slash || slash == buf) return 0; /* the current or root folder failed */
+  }
+}
+
+int cv__scene_path_confined(const cv_scene *s, const char *name, const char *path,
+                            const char *source, int line, const char *what, cv_error *err) {
+  if (!s->confine) return CV_OK;
+  const char *why = name ? name_problem(name) : NULL;
+  if (!why && !locate(path, s->confine)) why = "after following symbolic links";
+  if (why)
+    return cv_error_set(err, CV_EINVAL, source, line, "%s is outside the scene's folder (%s)", what,
+                        why);
+  return CV_OK;
+}
+
 static int has_suffix(const char *s, const char *suffix) {
   size_t n = strlen(s), k = strlen(suffix);
   return n >= k && strcasecmp(s + n - k, suffix) == 0;
@@ -263,16 +330,32 @@ int cv_scene_load(const char *path_or_name, const cv_scene_options *opt, cv_scen
   const char *what = (path_or_name && *path_or_name) ? path_or_name : "cornell-box";
   cv_scene *s = cv__scene_new(what);
   if (!s) return cv_error_set(err, CV_ENOMEM, what, 0, "out of memory");
-  int rc;
-  if (has_suffix(what, ".obj"))
+  int rc = CV_OK;
+  char confine[PATH_MAX];
+  if (opt->confine_dir) {
+    if (realpath(opt->confine_dir, confine))
+      s->confine = confine;
+    else
+      rc = cv_error_set(err, CV_EIO, opt->confine_dir, 0, "cannot resolve the scene's folder: %s",
+                        strerror(errno));
+  }
+  int is_obj = has_suffix(what, ".obj");
+  int is_gltf = has_suffix(what, ".gltf") || has_suffix(what, ".glb");
+  if (!rc && (is_obj || is_gltf))
+    rc = cv__scene_path_confined(s, NULL, what, what, 0, "the scene file", err);
+  if (rc) {
+    /* refused, or the folder unresolvable: nothing is opened */
+  } else if (is_obj) {
     rc = cv__load_obj(s, what, err);
-  else if (has_suffix(what, ".gltf") || has_suffix(what, ".glb"))
+  } else if (is_gltf) {
     rc = cv__load_gltf(s, what, err);
-  else if (strchr(what, '/') || strchr(what, '.'))
+  } else if (strchr(what, '/') || strchr(what, '.')) {
     rc = cv_error_set(err, CV_EUNSUPPORTED, what, 0,
                       "unknown scene type (expected .obj, .gltf, .glb or a built-in name)");
-  else
+  } else {
     rc = cv__load_builtin(s, what, err);
+  }
+  s->confine = NULL; /* the loader is done with files; confine is on the stack */
   if (rc == CV_OK) rc = cv__scene_finalize(s, opt, err);
   if (rc) {
     cv_scene_free(s);

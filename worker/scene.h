@@ -120,6 +120,9 @@ struct cv_scene {
   uint32_t num_cameras;
   cv_environment *environment; /* NULL = black */
   int loader_has_environment;  /* set by a loader that filled environment */
+  /* Borrowed, set by cv_scene_load only while the loader runs: the real path
+   * of cv_scene_options.confine_dir; NULL = no limit. */
+  const char *confine;
 
   /* Built by cv__scene_finalize. */
   cv_vec3 bounds_min, bounds_max;
@@ -157,6 +160,20 @@ cv_scene *cv__scene_new(const char *source);
  * bounds, adds the default camera and environment where needed, builds the
  * light table and the Embree BVH. */
 int cv__scene_finalize(cv_scene *s, const cv_scene_options *opt, cv_error *err);
+
+/* The one gate before a loader opens a file the scene names, when s->confine
+ * is set (otherwise it returns 0 at once). name is the file as the scene
+ * writes it ('\' turned into '/', percent escapes decoded; NULL for a path
+ * the scene does not spell, such as the scene file itself): an absolute name
+ * or one with a '..' component is refused. path is where the loader will
+ * open it: its real location, through every symbolic link, must lie inside
+ * s->confine, and a symbolic link that leads nowhere is refused alike (so
+ * the answer says nothing about files outside). A plain missing file passes:
+ * the loader's own open reports it. Refusals are CV_EINVAL with err at
+ * source:line saying "<what> is outside the scene's folder (why)"; what
+ * names the reference as written ("map_Kd texture '../x.png'"). */
+int cv__scene_path_confined(const cv_scene *s, const char *name, const char *path,
+                            const char *source, int line, const char *what, cv_error *err);
 
 /* --- loaders (one file each) --- */
 

@@ -66,6 +66,11 @@ int cv__ecs_load(cv_scene *s, const char *obj_path, cv_error *err) {
   if (!path) return cv_error_set(err, CV_ENOMEM, obj_path, 0, "out of memory");
   memcpy(path, obj_path, stem);
   memcpy(path + stem, ".ecs", 5);
+  int crc = cv__scene_path_confined(s, NULL, path, path, 0, "the Embree side file", err);
+  if (crc) {
+    free(path);
+    return crc;
+  }
   FILE *f = fopen(path, "rb");
   if (!f) {
     int e = errno;

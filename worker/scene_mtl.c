@@ -143,6 +143,12 @@ static int parse_texture(cv__obj_loader *L, char *p, cv__mtl_tex *t, const char 
   t->path = cv__obj_join_path(mtl_dir, name);
   if (!t->path)
     return cv_error_set(L->err, CV_ELIMIT, mtl_path, line, "%s: texture path too long", kw);
+  /* Judged here, not when a face uses it: a scene from the network that
+   * names a file outside is refused whole. */
+  char what[300];
+  snprintf(what, sizeof what, "%s texture '%.256s'", kw, name);
+  int rc = cv__scene_path_confined(L->s, name, t->path, mtl_path, line, what, L->err);
+  if (rc) return rc;
   t->line = line;
   t->bm = bm;
   /* OBJ looks up (s u + o) with v up; in flipped v that is
@@ -245,7 +251,9 @@ int cv__mtl_parse_mtllib(cv__obj_loader *L, char *p, int line) {
   char *whole = cv__obj_join_path(L->dir, all);
   if (!whole) return cv_error_set(L->err, CV_ELIMIT, L->path, line, "mtllib path too long");
   struct stat st;
-  int single = stat(whole, &st) == 0;
+  /* Confinement first: stat must not tell whether a file outside exists. */
+  int single = cv__scene_path_confined(L->s, all, whole, NULL, 0, "", NULL) == CV_OK &&
+               stat(whole, &st) == 0;
   free(whole);
   char *cursor = all;
   for (;;) {
@@ -253,6 +261,13 @@ int cv__mtl_parse_mtllib(cv__obj_loader *L, char *p, int line) {
     if (!name || !*name) break;
     char *full = cv__obj_join_path(L->dir, name);
     if (!full) return cv_error_set(L->err, CV_ELIMIT, L->path, line, "mtllib path too long");
+    char what[300];
+    snprintf(what, sizeof what, "material library '%.256s'", name);
+    int crc = cv__scene_path_confined(L->s, name, full, L->path, line, what, L->err);
+    if (crc) {
+      free(full);
+      return crc;
+    }
     int seen = 0;
     for (size_t i = 0; i < L->n_mtl_files && !seen; i++) seen = !strcmp(L->mtl_files[i], full);
     if (seen) {

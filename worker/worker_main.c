@@ -294,6 +294,13 @@ static void render_unit(renderer *r) {
   int rc = cv__loaded_scene_get(&r->loaded, r->cache_dir, a->scene_hash, a->scene_entry,
                                 &r->job.options, r->threads, &scene, &err);
   char text[CV_ERROR_MESSAGE_MAX + 300];
+  if (rc == CV__SCENE_CAMERA_FAILED) {
+    r->rc = CV_EINVAL;
+    /* Cut to the wire's limit for an ERROR message. */
+    snprintf(r->message, sizeof r->message, "unit %llu: %.230s", (unsigned long long)a->unit_id,
+             err.message);
+    return;
+  }
   if (rc) {
     r->rc = rc;
     snprintf(r->message, sizeof r->message, "unit %llu: cannot load the scene: %s",

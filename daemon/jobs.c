@@ -1,0 +1,1002 @@
+/* jobs.c: the daemon's jobs, their pass loops and the analysis thread
+ * (cv_jobs.h).
+ *
+ * Threads: everything here runs on the daemon's loop thread except
+ * analyse(), which the analysis thread runs on one job at a time. While a
+ * job is ANALYSING, its pass loop and its farm frame belong to that thread
+ * (the farm has no units of the job out, so nothing merges into the frame);
+ * the loop thread reads only the job's own copies (history, state) until
+ * cv_jobs_poll takes the job back. */
+#include "cv_jobs.h"
+
+#include "cv_files.h"
+#include "cv_merge.h"
+#include "cv_outputs.h"
+#include "cv_pass_loop.h"
+#include "cv_report.h"
+#include "monotonic.h"
+
+#include <errno.h>
+#include <inttypes.h>
+#include <math.h>
+#include <pthread.h>
+#include <sodium.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <time.h>
+
+#define UNIT_FLUSH_MS 1000
+#define UNIT_FLUSH_COUNT 4096
+
+typedef enum job_state {
+  JOB_QUEUED, /* no unit merged yet */
+  JOB_RUNNING,
+  JOB_ANALYSING,
+  JOB_DONE,
+  JOB_CANCELLED,
+  JOB_FAILED,
+} job_state;
+
+static const char *const state_names[] = {"queued", "running",   "analysing",
+                                          "done",   "cancelled", "failed"};
+
+typedef struct job {
+  uint64_t id;
+  cv_job_spec spec;
+  job_state state;
+  cv_pass_loop *loop;
+  cv_pass_record *history; /* the loop thread's copy of the loop's history */
+  size_t num_history;
+  uint32_t planned_end; /* the pass being rendered ends here */
+  uint32_t spp_merged;  /* every pixel has this many (a farm pass boundary) */
+  uint32_t resumed_spp; /* samples the job had when this process took it */
+  cv_stop_reason stop;
+  char error[CV_ERROR_MESSAGE_MAX];
+  int64_t created_ms, finished_ms; /* wall clock */
+  double run_started;              /* monotonic: this process began rendering it */
+  double pass_started;             /* monotonic: the pass being rendered began */
+  int has_preview, has_result;
+  char dir[4200];
+  /* The analysis thread's in and out. */
+  const cv_moments *frame;
+  double render_seconds;
+  int analysis_rc;
+  char analysis_error[CV_ERROR_MESSAGE_MAX + 300];
+  int more;
+  uint32_t next_end;
+} job;
+
+typedef struct worker_row {
+  uint64_t session;
+  int64_t row;
+  uint64_t units;
+} worker_row;
+
+struct cv_jobs {
+  cv_jobs_config cfg;
+  char state_dir[4096];
+  job **jobs;
+  size_t num_jobs, cap_jobs;
+  /* The analysis thread. */
+  pthread_t thread;
+  int thread_started;
+  pthread_mutex_t mu;
+  pthread_cond_t wake;
+  job **queue, **done;
+  size_t num_queue, num_done, cap_lists;
+  int quit;
+  /* Units merged and not yet in the store. */
+  cv_store_unit *units;
+  size_t num_units, cap_units;
+  uint64_t last_flush_ms;
+  worker_row *workers;
+  size_t num_workers, cap_workers;
+  uint64_t passes_analysed, units_recorded;
+};
+
+static int64_t wall_ms(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_REALTIME, &ts);
+  return (int64_t)ts.tv_sec * 1000 + ts.tv_nsec / 1000000;
+}
+
+static void log_line(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
+static void log_line(const char *fmt, ...) {
+  va_list ap;
+  va_start(ap, fmt);
+  fprintf(stderr, "converged: ");
+  vfprintf(stderr, fmt, ap);
+  fputc('\n', stderr);
+  va_end(ap);
+}
+
+static job *find_job(const cv_jobs *js, uint64_t id) {
+  for (size_t i = 0; i < js->num_jobs; i++)
+    if (js->jobs[i]->id == id) return js->jobs[i];
+  return NULL;
+}
+
+static int finished(const job *j) {
+  return j->state == JOB_DONE || j->state == JOB_CANCELLED || j->state == JOB_FAILED;
+}
+
+static void job_path(const job *j, const char *name, char *out, size_t size) {
+  snprintf(out, size, "%s/%s", j->dir, name);
+}
+
+/* ---- the store ---- */
+
+/* The job's row as it stands. */
+static int store_job(cv_jobs *js, const job *j, cv_error *err) {
+  cv_store_job row = {
+      .id = j->id,
+      .state = state_names[j->state],
+      .spp_done = j->spp_merged,
+      .planned_end = j->planned_end,
+      .stop_reason = j->stop != CV_STOP_RUNNING ? cv_stop_reason_name(j->stop) : NULL,
+      .error = j->error[0] ? j->error : NULL,
+      .created_ms = j->created_ms,
+      .finished_ms = j->finished_ms,
+  };
+  return cv_store_job_update(js->cfg.store, &row, err);
+}
+
+static void store_job_logged(cv_jobs *js, const job *j) {
+  cv_error err = {0};
+  char buf[CV_ERROR_MESSAGE_MAX + 300];
+  if (store_job(js, j, &err))
+    log_line("job %" PRIu64 ": cannot update the store: %s", j->id,
+             cv_error_format(&err, buf, sizeof buf));
+}
+
+static void flush_units(cv_jobs *js, uint64_t now_ms) {
+  js->last_flush_ms = now_ms;
+  if (!js->num_units) return;
+  cv_error err = {0};
+  char buf[CV_ERROR_MESSAGE_MAX + 300];
+  if (cv_store_units_put(js->cfg.store, js->units, js->num_units, &err))
+    log_line("cannot record %zu units in the store: %s", js->num_units,
+             cv_error_format(&err, buf, sizeof buf));
+  else
+    js->units_recorded += js->num_units;
+  js->num_units = 0;
+}
+
+static void fail_job(cv_jobs *js, job *j, const char *why) {
+  j->state = JOB_FAILED;
+  j->finished_ms = wall_ms();
+  snprintf(j->error, sizeof j->error, "%s", why);
+  log_line("job %" PRIu64 " failed: %s", j->id, why);
+  store_job_logged(js, j);
+}
+
+/* ---- the analysis thread ---- */
+
+/* The EXR attributes of a job's result beside the estimate's. */
+static int result_attributes(const job *j, const cv_pass_loop *loop, cv_image *attrs) {
+  char value[256];
+  const cv_pass_record *h;
+  size_t n = cv_pass_loop_history(loop, &h);
+  int rc = cv_image_init(attrs, 1, 1);
+  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:scene", j->spec.scene);
+  snprintf(value, sizeof value, "%" PRIu64, j->id);
+  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:job", value);
+  snprintf(value, sizeof value, "%u", n ? h[n - 1].spp : 0);
+  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:spp", value);
+  snprintf(value, sizeof value, "%" PRIu64, j->spec.farm.seed);
+  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:seed", value);
+  snprintf(value, sizeof value, "%u", j->spec.farm.max_depth);
+  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:max_depth", value);
+  snprintf(value, sizeof value, "%" PRIu64, cv_moments_rejected(j->frame));
+  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:rejected_samples", value);
+  cv_goal_format(cv_pass_loop_goal(loop), value, sizeof value);
+  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:goal", value);
+  if (rc == CV_OK)
+    rc = cv_image_set_attribute(attrs, "converge:stop_reason",
+                                cv_stop_reason_name(cv_pass_loop_stop_reason(loop)));
+  return rc;
+}
+
+/* Denoise, estimate, decide; the preview after every pass, the result and
+ * report once the job stops. On the analysis thread. */
+static void analyse(job *j) {
+  cv_error err = {0};
+  char path[4400];
+  int rc = cv_pass_loop_finish(j->loop, j->frame, j->render_seconds, &err);
+  const cv_film *film = cv_pass_loop_film(j->loop);
+  const cv_analysis *analysis = cv_pass_loop_analysis(j->loop);
+  if (!rc) {
+    job_path(j, "preview.png", path, sizeof path);
+    rc = cv_outputs_write_preview(path, film, analysis, &err);
+  }
+  uint32_t begin = 0;
+  j->more = rc ? 0 : cv_pass_loop_next(j->loop, &begin, &j->next_end);
+  if (!rc && !j->more && cv_pass_loop_stop_reason(j->loop) != CV_STOP_CANCELLED) {
+    cv_image attrs;
+    memset(&attrs, 0, sizeof attrs);
+    if (result_attributes(j, j->loop, &attrs))
+      rc = cv_error_set(&err, CV_ELIMIT, NULL, 0, "too many or too long attributes");
+    job_path(j, "result.exr", path, sizeof path);
+    if (!rc) rc = cv_outputs_write_exr(path, film, analysis, &attrs, &err);
+    cv_image_free(&attrs);
+    json_t *report = rc ? NULL : cv_report_job(j->loop);
+    if (report) {
+      json_object_set_new(report, "scene", json_string(j->spec.scene));
+      json_object_set_new(report, "job", json_integer((json_int_t)j->id));
+      job_path(j, "report.json", path, sizeof path);
+      rc = cv_outputs_write_report(path, report, &err);
+    }
+  }
+  j->analysis_rc = rc;
+  if (rc) cv_error_format(&err, j->analysis_error, sizeof j->analysis_error);
+}
+
+static void *analysis_main(void *arg) {
+  cv_jobs *js = arg;
+  pthread_mutex_lock(&js->mu);
+  for (;;) {
+    while (!js->num_queue && !js->quit) pthread_cond_wait(&js->wake, &js->mu);
+    if (!js->num_queue) break;
+    job *j = js->queue[0];
+    memmove(js->queue, js->queue + 1, --js->num_queue * sizeof *js->queue);
+    pthread_mutex_unlock(&js->mu);
+    analyse(j);
+    pthread_mutex_lock(&js->mu);
+    js->done[js->num_done++] = j;
+  }
+  pthread_mutex_unlock(&js->mu);
+  return NULL;
+}
+
+/* Hands the job's whole pass to the analysis thread. The lists hold every
+ * job at most once, so they never need more room than there are jobs. */
+static void queue_analysis(cv_jobs *js, job *j, const cv_moments *frame) {
+  j->state = JOB_ANALYSING;
+  j->frame = frame;
+  j->render_seconds = cv__monotonic_seconds() - j->pass_started;
+  pthread_mutex_lock(&js->mu);
+  js->queue[js->num_queue++] = j;
+  pthread_cond_signal(&js->wake);
+  pthread_mutex_unlock(&js->mu);
+}
+
+/* ---- the farm's callbacks ---- */
+
+static void on_farm_pass(void *user, uint64_t job_id, uint32_t pass, uint32_t spp,
+                         const cv_merge *m) {
+  cv_jobs *js = user;
+  job *j = find_job(js, job_id);
+  if (!j) return;
+  char path[4400];
+  cv_error err = {0};
+  char buf[CV_ERROR_MESSAGE_MAX + 300];
+  job_path(j, "frame.ckpt", path, sizeof path);
+  /* The frame first, then the row that points at it: a crash between the
+   * two leaves a checkpoint ahead of the row, which resume handles. */
+  if (cv_merge_checkpoint_write(m, path, &err))
+    log_line("job %" PRIu64 " pass %u: checkpoint failed (a restart redoes it): %s", job_id, pass,
+             cv_error_format(&err, buf, sizeof buf));
+  else
+    log_line("job %" PRIu64 " pass %u (%u spp) checkpointed", job_id, pass, spp);
+  j->spp_merged = spp;
+  flush_units(js, (uint64_t)(cv__monotonic_seconds() * 1000.0));
+  store_job_logged(js, j);
+  if (spp >= j->planned_end) queue_analysis(js, j, cv_merge_frame(m));
+}
+
+static void on_farm_unit(void *user, const cv_unit *u, uint64_t worker_id) {
+  cv_jobs *js = user;
+  job *j = find_job(js, u->job_id);
+  if (j && j->state == JOB_QUEUED) j->state = JOB_RUNNING;
+  int64_t row = 0;
+  for (size_t i = 0; i < js->num_workers; i++)
+    if (js->workers[i].session == worker_id) {
+      row = js->workers[i].row;
+      js->workers[i].units++;
+    }
+  if (js->num_units == js->cap_units) {
+    size_t cap = js->cap_units ? 2 * js->cap_units : 1024;
+    cv_store_unit *grown = realloc(js->units, cap * sizeof *grown);
+    if (!grown) return; /* the unit is merged; only its record is lost */
+    js->units = grown;
+    js->cap_units = cap;
+  }
+  /* Recorded by where it lies in the job (first sample, tile), not by the
+   * scheduler's id, which starts again at 1 in a restarted daemon: the same
+   * unit rendered again after a restart is then the same row. */
+  uint32_t tile = j ? j->spec.farm.tile : 1;
+  uint32_t tiles_x = j ? (j->spec.farm.width + tile - 1) / tile : 1;
+  js->units[js->num_units++] = (cv_store_unit){
+      .unit_id = ((uint64_t)u->spp_begin << 32) | ((u->y0 / tile) * tiles_x + u->x0 / tile),
+      .job_id = u->job_id,
+      .worker = row,
+      .x0 = u->x0,
+      .y0 = u->y0,
+      .w = u->tile_w,
+      .h = u->tile_h,
+      .spp_begin = u->spp_begin,
+      .spp_end = u->spp_end,
+      .done_ms = wall_ms(),
+  };
+}
+
+void cv_jobs_worker_event(cv_jobs *js, const cv_worker_info *w, int connected) {
+  cv_error err = {0};
+  char buf[CV_ERROR_MESSAGE_MAX + 300];
+  if (connected) {
+    if (js->num_workers == js->cap_workers) {
+      size_t cap = js->cap_workers ? 2 * js->cap_workers : 16;
+      worker_row *grown = realloc(js->workers, cap * sizeof *grown);
+      if (!grown) return;
+      js->workers = grown;
+      js->cap_workers = cap;
+    }
+    int64_t row = 0;
+    if (cv_store_worker_connected(js->cfg.store, w->name, w->peer, w->cores, wall_ms(), &row, &err))
+      log_line("cannot record worker %s: %s", w->name, cv_error_format(&err, buf, sizeof buf));
+    js->workers[js->num_workers++] = (worker_row){w->worker_id, row, 0};
+    return;
+  }
+  for (size_t i = 0; i < js->num_workers; i++) {
+    if (js->workers[i].session != w->worker_id) continue;
+    if (js->workers[i].row && cv_store_worker_disconnected(js->cfg.store, js->workers[i].row,
+                                                           wall_ms(), js->workers[i].units, &err))
+      log_line("cannot record worker %s leaving: %s", w->name,
+               cv_error_format(&err, buf, sizeof buf));
+    js->workers[i] = js->workers[--js->num_workers];
+    return;
+  }
+}
+
+/* ---- life cycle ---- */
+
+int cv_jobs_new(const cv_jobs_config *config, cv_jobs **out, cv_error *err) {
+  if (!config || !config->farm || !config->store || !config->state_dir ||
+      strlen(config->state_dir) >= sizeof((cv_jobs *)0)->state_dir)
+    return cv_error_set(err, CV_EINVAL, NULL, 0, "jobs: no farm, store or state folder");
+  cv_jobs *js = calloc(1, sizeof *js);
+  if (!js) return cv_error_set(err, CV_ENOMEM, NULL, 0, "out of memory");
+  js->cfg = *config;
+  snprintf(js->state_dir, sizeof js->state_dir, "%s", config->state_dir);
+  js->cfg.state_dir = js->state_dir;
+  pthread_mutex_init(&js->mu, NULL);
+  pthread_cond_init(&js->wake, NULL);
+  if (pthread_create(&js->thread, NULL, analysis_main, js) != 0) {
+    pthread_mutex_destroy(&js->mu);
+    pthread_cond_destroy(&js->wake);
+    free(js);
+    return cv_error_set(err, CV_EINTERNAL, NULL, 0, "cannot start the analysis thread");
+  }
+  js->thread_started = 1;
+  cv_farm_on_pass(config->farm, on_farm_pass, js);
+  cv_farm_on_unit(config->farm, on_farm_unit, js);
+  *out = js;
+  return CV_OK;
+}
+
+void cv_jobs_free(cv_jobs *js) {
+  if (!js) return;
+  pthread_mutex_lock(&js->mu);
+  js->quit = 1;
+  js->num_queue = 0; /* queued analyses are redone after a restart */
+  pthread_cond_signal(&js->wake);
+  pthread_mutex_unlock(&js->mu);
+  if (js->thread_started) pthread_join(js->thread, NULL);
+  flush_units(js, 0);
+  cv_farm_on_pass(js->cfg.farm, NULL, NULL);
+  cv_farm_on_unit(js->cfg.farm, NULL, NULL);
+  for (size_t i = 0; i < js->num_jobs; i++) {
+    cv_pass_loop_release(js->jobs[i]->loop);
+    free(js->jobs[i]->history);
+    free(js->jobs[i]);
+  }
+  free(js->jobs);
+  free(js->queue);
+  free(js->done);
+  free(js->units);
+  free(js->workers);
+  pthread_mutex_destroy(&js->mu);
+  pthread_cond_destroy(&js->wake);
+  free(js);
+}
+
+/* ---- submitting and resuming ---- */
+
+static int make_dir(const char *path, cv_error *err) {
+  if (mkdir(path, 0700) == 0 || errno == EEXIST) return CV_OK;
+  return cv_error_set(err, CV_EIO, path, 0, "cannot create: %s", strerror(errno));
+}
+
+static int parse_hex_hash(const char *text, unsigned char hash[CV_WIRE_HASH_BYTES]) {
+  size_t bin_len = 0;
+  if (strlen(text) != 2 * CV_WIRE_HASH_BYTES) return 0;
+  for (const char *p = text; *p; p++)
+    if (!strchr("0123456789abcdef", *p)) return 0;
+  return sodium_hex2bin(hash, CV_WIRE_HASH_BYTES, text, strlen(text), NULL, &bin_len, NULL) == 0 &&
+         bin_len == CV_WIRE_HASH_BYTES;
+}
+
+/* The spec's scene as a farm scene hash. */
+static int resolve_scene(cv_jobs *js, cv_job_spec *spec, cv_error *err) {
+  uint64_t size;
+  if (parse_hex_hash(spec->scene, spec->farm.scene_hash)) {
+    if (!cv_farm_scene_path(js->cfg.farm, spec->farm.scene_hash, &size))
+      return cv_error_set(err, CV_ENOTFOUND, spec->scene, 0,
+                          "no scene of that hash: upload it first (POST /api/scenes)");
+    return CV_OK;
+  }
+  char dir[4200];
+  snprintf(dir, sizeof dir, "%s/scenes", js->state_dir);
+  int rc = make_dir(dir, err);
+  return rc ? rc
+            : cv_farm_add_builtin_scene(js->cfg.farm, dir, spec->scene, spec->farm.scene_hash, err);
+}
+
+/* A job in memory with its pass loop, not yet in the farm. */
+static int new_job(cv_jobs *js, const cv_job_spec *spec, uint64_t id, job **out, cv_error *err) {
+  if (js->num_jobs == js->cap_jobs) {
+    size_t cap = js->cap_jobs ? 2 * js->cap_jobs : 16;
+    job **grown = realloc(js->jobs, cap * sizeof *grown);
+    if (!grown) return cv_error_set(err, CV_ENOMEM, NULL, 0, "out of memory");
+    js->jobs = grown;
+    pthread_mutex_lock(&js->mu);
+    job **q = realloc(js->queue, cap * sizeof *q);
+    if (q) js->queue = q;
+    job **d = q ? realloc(js->done, cap * sizeof *d) : NULL;
+    if (d) js->done = d;
+    pthread_mutex_unlock(&js->mu);
+    if (!q || !d) return cv_error_set(err, CV_ENOMEM, NULL, 0, "out of memory");
+    js->cap_jobs = cap;
+  }
+  job *j = calloc(1, sizeof *j);
+  if (!j) return cv_error_set(err, CV_ENOMEM, NULL, 0, "out of memory");
+  j->id = id;
+  j->spec = *spec;
+  cv_pass_loop_config cfg = {
+      .width = (int)spec->farm.width,
+      .height = (int)spec->farm.height,
+      .goal = spec->goal,
+      .denoiser = js->cfg.denoiser,
+      .threads = js->cfg.analysis_threads,
+  };
+  int rc = cv_pass_loop_new(&cfg, &j->loop, err);
+  if (rc) {
+    free(j);
+    return rc;
+  }
+  snprintf(j->dir, sizeof j->dir, "%s/jobs/%" PRIu64, js->state_dir, id);
+  *out = j;
+  return CV_OK;
+}
+
+static void drop_new_job(job *j) {
+  cv_pass_loop_release(j->loop);
+  free(j->history);
+  free(j);
+}
+
+typedef struct submit_ctx {
+  cv_jobs *js;
+  const cv_job_spec *spec;
+  uint64_t id;
+  int64_t created_ms;
+} submit_ctx;
+
+static int insert_job_row(void *user, cv_error *err) {
+  submit_ctx *c = user;
+  json_t *o = cv_job_spec_to_json(c->spec);
+  char *text = o ? json_dumps(o, JSON_COMPACT | JSON_SORT_KEYS) : NULL;
+  json_decref(o);
+  if (!text) return cv_error_set(err, CV_ENOMEM, NULL, 0, "out of memory");
+  int rc = cv_store_job_insert(c->js->cfg.store, text, "queued", c->created_ms, &c->id, err);
+  free(text);
+  return rc;
+}
+
+int cv_jobs_submit(cv_jobs *js, const cv_job_spec *in, uint64_t *id, cv_error *err) {
+  cv_job_spec spec = *in;
+  char options[CV_WIRE_OPTIONS_MAX + 1];
+  int rc = resolve_scene(js, &spec, err);
+  if (!rc) rc = cv_job_spec_scene_options(&spec, options, sizeof options, err);
+  if (rc) return rc;
+  /* The pass loop checks the goal before anything is stored. */
+  job *j = NULL;
+  rc = new_job(js, &spec, 0, &j, err);
+  if (rc) return rc;
+  submit_ctx ctx = {js, &spec, 0, wall_ms()};
+  rc = cv_store_transaction(js->cfg.store, insert_job_row, &ctx, err);
+  if (rc) {
+    drop_new_job(j);
+    return rc;
+  }
+  j->id = ctx.id;
+  j->created_ms = ctx.created_ms;
+  snprintf(j->dir, sizeof j->dir, "%s/jobs/%" PRIu64, js->state_dir, j->id);
+  char jobs_dir[4200];
+  snprintf(jobs_dir, sizeof jobs_dir, "%s/jobs", js->state_dir);
+  uint32_t begin;
+  (void)cv_pass_loop_next(j->loop, &begin, &j->planned_end);
+  j->spec.farm.id = j->id;
+  j->spec.farm.spp = j->planned_end;
+  j->spec.farm.scene_options = options;
+  uint64_t farm_id = 0;
+  rc = make_dir(jobs_dir, err);
+  if (!rc) rc = make_dir(j->dir, err);
+  if (!rc) rc = cv_farm_add_job(js->cfg.farm, &j->spec.farm, &farm_id, err);
+  j->spec.farm.scene_options = NULL;
+  js->jobs[js->num_jobs++] = j;
+  if (rc) {
+    /* Stored but not startable (the farm refused its settings): it stays
+     * visible as failed, with the reason, rather than half there. */
+    char buf[CV_ERROR_MESSAGE_MAX + 300];
+    fail_job(js, j, cv_error_format(err, buf, sizeof buf));
+    return rc;
+  }
+  j->run_started = j->pass_started = cv__monotonic_seconds();
+  store_job_logged(js, j);
+  char goal[256];
+  cv_goal_format(&spec.goal, goal, sizeof goal);
+  log_line("job %" PRIu64 ": %s %ux%u, %s", j->id, spec.scene, spec.farm.width, spec.farm.height,
+           goal);
+  *id = j->id;
+  return CV_OK;
+}
+
+/* ---- resume ---- */
+
+typedef struct stored_job {
+  uint64_t id;
+  char *spec_json;
+  char state[16];
+  char *stop_reason, *error;
+  uint32_t planned_end, spp_done;
+  int64_t created_ms, finished_ms;
+} stored_job;
+
+typedef struct stored_jobs {
+  stored_job *items;
+  size_t count, cap;
+} stored_jobs;
+
+static int collect_job(void *user, const cv_store_job *row) {
+  stored_jobs *l = user;
+  if (l->count == l->cap) {
+    size_t cap = l->cap ? 2 * l->cap : 16;
+    stored_job *grown = realloc(l->items, cap * sizeof *grown);
+    if (!grown) return CV_ENOMEM;
+    l->items = grown;
+    l->cap = cap;
+  }
+  stored_job *sj = &l->items[l->count];
+  memset(sj, 0, sizeof *sj);
+  sj->id = row->id;
+  sj->spec_json = strdup(row->spec_json ? row->spec_json : "");
+  sj->stop_reason = row->stop_reason ? strdup(row->stop_reason) : NULL;
+  sj->error = row->error ? strdup(row->error) : NULL;
+  snprintf(sj->state, sizeof sj->state, "%s", row->state ? row->state : "");
+  sj->planned_end = row->planned_end;
+  sj->spp_done = row->spp_done;
+  sj->created_ms = row->created_ms;
+  sj->finished_ms = row->finished_ms;
+  l->count++;
+  if (!sj->spec_json) return CV_ENOMEM;
+  return 0;
+}
+
+typedef struct stored_passes {
+  cv_pass_record *records;
+  size_t count, cap;
+} stored_passes;
+
+static int collect_pass(void *user, uint32_t pass, uint32_t planned_end, const cv_pass_record *r) {
+  (void)pass;
+  (void)planned_end;
+  stored_passes *l = user;
+  if (l->count == l->cap) {
+    size_t cap = l->cap ? 2 * l->cap : 16;
+    cv_pass_record *grown = realloc(l->records, cap * sizeof *grown);
+    if (!grown) return CV_ENOMEM;
+    l->records = grown;
+    l->cap = cap;
+  }
+  l->records[l->count++] = *r;
+  return 0;
+}
+
+static int register_stored_scene(void *user, const cv_store_scene *s) {
+  cv_jobs *js = user;
+  unsigned char hash[CV_WIRE_HASH_BYTES];
+  cv_error err = {0};
+  char buf[CV_ERROR_MESSAGE_MAX + 300];
+  if (cv_farm_add_scene(js->cfg.farm, s->path, s->entry, hash, &err))
+    log_line("stored scene %s is unusable: %s", s->hash_hex,
+             cv_error_format(&err, buf, sizeof buf));
+  return 0;
+}
+
+/* One stored job back into the farm where its checkpoint stands. */
+static int resume_one(cv_jobs *js, const stored_job *sj, cv_error *err) {
+  cv_job_spec spec;
+  int rc = cv_job_spec_parse(sj->spec_json, strlen(sj->spec_json), &spec, err);
+  char options[CV_WIRE_OPTIONS_MAX + 1];
+  if (!rc) rc = resolve_scene(js, &spec, err);
+  if (!rc) rc = cv_job_spec_scene_options(&spec, options, sizeof options, err);
+  job *j = NULL;
+  if (!rc) rc = new_job(js, &spec, sj->id, &j, err);
+  if (rc) return rc;
+  j->created_ms = sj->created_ms;
+  char path[4400];
+  job_path(j, "frame.ckpt", path, sizeof path);
+  cv_merge *frame = NULL;
+  cv_error cerr = {0};
+  char buf[CV_ERROR_MESSAGE_MAX + 300];
+  int crc = cv_merge_checkpoint_read(path, &frame, &cerr);
+  if (crc && crc != CV_ENOTFOUND)
+    log_line("job %" PRIu64 ": starting over, the checkpoint is unusable: %s", j->id,
+             cv_error_format(&cerr, buf, sizeof buf));
+  uint32_t at = frame ? cv_merge_frame_samples(frame) : 0;
+  stored_passes passes = {0};
+  rc = cv_store_passes_each(js->cfg.store, j->id, collect_pass, &passes, err);
+  /* The analysed passes the frame holds; the one ending at the
+   * checkpoint only if its decision (a later planned end) was stored. */
+  size_t keep = 0;
+  uint32_t planned = sj->planned_end;
+  while (!rc && keep < passes.count && passes.records[keep].spp <= at &&
+         (passes.records[keep].spp < at || planned > at))
+    keep++;
+  if (at == 0) {
+    keep = 0;
+  } else if (planned <= at) {
+    planned = at; /* rendered but not analysed: analyse it again */
+  }
+  if (!rc && at > 0) rc = cv_pass_loop_restore(j->loop, passes.records, keep, planned, err);
+  free(passes.records);
+  if (!rc) {
+    j->history = keep ? malloc(keep * sizeof *j->history) : NULL;
+    if (keep && !j->history) rc = cv_error_set(err, CV_ENOMEM, NULL, 0, "out of memory");
+    const cv_pass_record *h;
+    cv_pass_loop_history(j->loop, &h);
+    if (j->history) memcpy(j->history, h, keep * sizeof *h);
+    j->num_history = keep;
+  }
+  uint32_t begin;
+  if (!rc) (void)cv_pass_loop_next(j->loop, &begin, &j->planned_end);
+  j->spec.farm.id = j->id;
+  j->spec.farm.spp = j->planned_end;
+  j->spec.farm.scene_options = options;
+  uint64_t farm_id;
+  if (!rc)
+    rc = frame ? cv_farm_resume_job(js->cfg.farm, &j->spec.farm, frame, &farm_id, err)
+               : cv_farm_add_job(js->cfg.farm, &j->spec.farm, &farm_id, err);
+  else
+    cv_merge_free(frame);
+  j->spec.farm.scene_options = NULL;
+  if (rc) {
+    drop_new_job(j);
+    return rc;
+  }
+  js->jobs[js->num_jobs++] = j;
+  j->spp_merged = j->resumed_spp = at;
+  j->run_started = j->pass_started = cv__monotonic_seconds();
+  j->state = at ? JOB_RUNNING : JOB_QUEUED;
+  log_line("job %" PRIu64
+           ": resumed from its checkpoint at %u spp (%zu passes analysed), "
+           "rendering to %u",
+           j->id, at, keep, j->planned_end);
+  if (at >= j->planned_end) queue_analysis(js, j, cv_farm_job_frame(js->cfg.farm, j->id));
+  store_job_logged(js, j);
+  return CV_OK;
+}
+
+/* A finished job of an earlier run, for the API: its row and passes, no
+ * pass loop and nothing in the farm. */
+static int load_finished(cv_jobs *js, const stored_job *sj, cv_error *err) {
+  if (js->num_jobs == js->cap_jobs) {
+    size_t cap = js->cap_jobs ? 2 * js->cap_jobs : 16;
+    job **grown = realloc(js->jobs, cap * sizeof *grown);
+    if (!grown) return cv_error_set(err, CV_ENOMEM, NULL, 0, "out of memory");
+    js->jobs = grown;
+    pthread_mutex_lock(&js->mu);
+    job **q = realloc(js->queue, cap * sizeof *q);
+    if (q) js->queue = q;
+    job **d = q ? realloc(js->done, cap * sizeof *d) : NULL;
+    if (d) js->done = d;
+    pthread_mutex_unlock(&js->mu);
+    if (!q || !d) return cv_error_set(err, CV_ENOMEM, NULL, 0, "out of memory");
+    js->cap_jobs = cap;
+  }
+  job *j = calloc(1, sizeof *j);
+  if (!j) return cv_error_set(err, CV_ENOMEM, NULL, 0, "out of memory");
+  j->id = sj->id;
+  cv_error perr = {0};
+  if (cv_job_spec_parse(sj->spec_json, strlen(sj->spec_json), &j->spec, &perr))
+    snprintf(j->spec.scene, sizeof j->spec.scene, "?");
+  j->state = strcmp(sj->state, "done") == 0        ? JOB_DONE
+             : strcmp(sj->state, "cancelled") == 0 ? JOB_CANCELLED
+                                                   : JOB_FAILED;
+  for (int r = CV_STOP_GOAL_MET; r <= CV_STOP_CANCELLED; r++)
+    if (sj->stop_reason && strcmp(sj->stop_reason, cv_stop_reason_name((cv_stop_reason)r)) == 0)
+      j->stop = (cv_stop_reason)r;
+  if (sj->error) snprintf(j->error, sizeof j->error, "%s", sj->error);
+  j->spp_merged = sj->spp_done;
+  j->planned_end = sj->planned_end;
+  j->created_ms = sj->created_ms;
+  j->finished_ms = sj->finished_ms;
+  snprintf(j->dir, sizeof j->dir, "%s/jobs/%" PRIu64, js->state_dir, j->id);
+  stored_passes passes = {0};
+  int rc = cv_store_passes_each(js->cfg.store, j->id, collect_pass, &passes, err);
+  j->history = passes.records;
+  j->num_history = passes.count;
+  char path[4400];
+  struct stat st;
+  job_path(j, "result.exr", path, sizeof path);
+  j->has_result = j->state == JOB_DONE && stat(path, &st) == 0;
+  job_path(j, "preview.png", path, sizeof path);
+  j->has_preview = stat(path, &st) == 0;
+  js->jobs[js->num_jobs++] = j;
+  return rc;
+}
+
+int cv_jobs_resume(cv_jobs *js, size_t *resumed, cv_error *err) {
+  *resumed = 0;
+  int rc = cv_store_scenes_each(js->cfg.store, register_stored_scene, js, err);
+  stored_jobs list = {0};
+  if (!rc) rc = cv_store_jobs_each(js->cfg.store, 0, collect_job, &list, err);
+  for (size_t i = 0; !rc && i < list.count; i++) {
+    const char *state = list.items[i].state;
+    if (strcmp(state, "done") == 0 || strcmp(state, "cancelled") == 0 ||
+        strcmp(state, "failed") == 0) {
+      rc = load_finished(js, &list.items[i], err);
+      continue;
+    }
+    cv_error jerr = {0};
+    char buf[CV_ERROR_MESSAGE_MAX + 300];
+    if (resume_one(js, &list.items[i], &jerr) == CV_OK) {
+      (*resumed)++;
+      continue;
+    }
+    /* Not resumable (its scene is gone, its spec no longer valid): it
+     * ends as failed with the reason, and the others go on. */
+    cv_store_job row = {.id = list.items[i].id,
+                        .state = "failed",
+                        .error = cv_error_format(&jerr, buf, sizeof buf),
+                        .created_ms = list.items[i].created_ms,
+                        .finished_ms = wall_ms()};
+    log_line("job %" PRIu64 " cannot resume: %s", row.id, row.error);
+    rc = cv_store_job_update(js->cfg.store, &row, err);
+    snprintf(list.items[i].state, sizeof list.items[i].state, "failed");
+    free(list.items[i].error);
+    list.items[i].error = strdup(row.error);
+    if (!rc) rc = load_finished(js, &list.items[i], err);
+  }
+  for (size_t i = 0; i < list.count; i++) {
+    free(list.items[i].spec_json);
+    free(list.items[i].stop_reason);
+    free(list.items[i].error);
+  }
+  free(list.items);
+  return rc;
+}
+
+/* ---- the loop ---- */
+
+/* The analysis thread is done with j: take its history, store the pass,
+ * and go on or finish. */
+static void apply_analysis(cv_jobs *js, job *j) {
+  if (j->analysis_rc) {
+    fail_job(js, j, j->analysis_error);
+    return;
+  }
+  const cv_pass_record *h;
+  size_t n = cv_pass_loop_history(j->loop, &h);
+  cv_pass_record *copy = realloc(j->history, (n ? n : 1) * sizeof *copy);
+  if (!copy) {
+    fail_job(js, j, "out of memory for the pass history");
+    return;
+  }
+  memcpy(copy, h, n * sizeof *h);
+  j->history = copy;
+  j->num_history = n;
+  j->has_preview = 1;
+  js->passes_analysed++;
+  j->stop = cv_pass_loop_stop_reason(j->loop);
+  cv_error err = {0};
+  char buf[CV_ERROR_MESSAGE_MAX + 300];
+  if (j->more) {
+    j->planned_end = j->next_end;
+    if (cv_farm_extend_job(js->cfg.farm, j->id, j->planned_end, &err)) {
+      fail_job(js, j, cv_error_format(&err, buf, sizeof buf));
+      return;
+    }
+    j->state = JOB_RUNNING;
+    j->pass_started = cv__monotonic_seconds();
+  } else {
+    j->state = j->stop == CV_STOP_CANCELLED ? JOB_CANCELLED : JOB_DONE;
+    j->has_result = j->state == JOB_DONE;
+    j->finished_ms = wall_ms();
+  }
+  /* The pass and the decision together: a restart sees both or neither. */
+  if (cv_store_pass_put(js->cfg.store, j->id, (uint32_t)n, j->planned_end, &h[n - 1], &err) ||
+      store_job(js, j, &err))
+    log_line("job %" PRIu64 ": cannot store pass %zu: %s", j->id, n,
+             cv_error_format(&err, buf, sizeof buf));
+  const cv_pass_record *r = &h[n - 1];
+  log_line("job %" PRIu64 " pass %zu: %u spp, relMSE %.3e +- %.1e, goal value %.3e +- %.1e: %s",
+           j->id, n, r->spp, r->relmse, r->relmse_se, r->goal_value, r->goal_se,
+           j->more ? "rendering on" : cv_stop_reason_name(j->stop));
+}
+
+void cv_jobs_poll(cv_jobs *js, uint64_t now_ms) {
+  job *ready[64];
+  size_t n;
+  do {
+    pthread_mutex_lock(&js->mu);
+    n = js->num_done < 64 ? js->num_done : 64;
+    if (n) {
+      memcpy(ready, js->done, n * sizeof *ready);
+      memmove(js->done, js->done + n, (js->num_done - n) * sizeof *js->done);
+      js->num_done -= n;
+    }
+    pthread_mutex_unlock(&js->mu);
+    for (size_t i = 0; i < n; i++) apply_analysis(js, ready[i]);
+  } while (n == 64);
+  if (js->num_units >= UNIT_FLUSH_COUNT || now_ms - js->last_flush_ms >= UNIT_FLUSH_MS)
+    flush_units(js, now_ms);
+}
+
+int cv_jobs_cancel(cv_jobs *js, uint64_t id, cv_unit *leased, size_t max, size_t *count,
+                   cv_error *err) {
+  *count = 0;
+  job *j = find_job(js, id);
+  if (!j) return cv_error_set(err, CV_ENOTFOUND, "job", 0, "no job %" PRIu64, id);
+  if (finished(j))
+    return cv_error_set(err, CV_EINVAL, "job", 0, "job %" PRIu64 " is %s already", id,
+                        state_names[j->state]);
+  cv_pass_loop_cancel(j->loop);
+  if (j->state == JOB_ANALYSING) return CV_OK; /* it stops when the analysis ends */
+  int rc = cv_farm_cancel_job(js->cfg.farm, id, leased, max, count, err);
+  if (rc) return rc;
+  j->state = JOB_CANCELLED;
+  j->stop = CV_STOP_CANCELLED;
+  j->finished_ms = wall_ms();
+  store_job_logged(js, j);
+  return CV_OK;
+}
+
+/* ---- reading ---- */
+
+static json_t *number_or_null(double v) { return isfinite(v) ? json_real(v) : json_null(); }
+
+json_t *cv_jobs_json(const cv_jobs *js, uint64_t id, int with_passes) {
+  const job *j = find_job(js, id);
+  if (!j) return NULL;
+  char goal[256];
+  cv_goal_format(&j->spec.goal, goal, sizeof goal);
+  cv_farm_job_status st = {0};
+  int in_farm = cv_farm_job_status_get(js->cfg.farm, id, &st) == CV_OK;
+  uint32_t spp = in_farm ? st.spp_merged : j->spp_merged;
+  /* Samples per pixel per second over this process' run of the job. */
+  double elapsed = cv__monotonic_seconds() - j->run_started;
+  double rate = finished(j) || !(elapsed > 0.0) ? 0.0 : (double)(spp - j->resumed_spp) / elapsed;
+  const cv_pass_record *last = j->num_history ? &j->history[j->num_history - 1] : NULL;
+  uint32_t target = j->planned_end;
+  if (j->spec.goal.metric != CV_GOAL_SPP && last && last->predicted_spp > target)
+    target = last->predicted_spp;
+  if (j->spec.goal.max_spp && target > j->spec.goal.max_spp) target = j->spec.goal.max_spp;
+  double progress = finished(j) ? 1.0 : target ? (double)spp / (double)target : 0.0;
+  json_t *o = json_object();
+  json_object_set_new(o, "id", json_integer((json_int_t)id));
+  json_object_set_new(o, "state", json_string(state_names[j->state]));
+  json_object_set_new(o, "scene", json_string(j->spec.scene));
+  json_object_set_new(o, "goal", json_string(goal));
+  json_object_set_new(o, "width", json_integer(j->spec.farm.width));
+  json_object_set_new(o, "height", json_integer(j->spec.farm.height));
+  json_object_set_new(o, "priority", json_integer(j->spec.farm.priority));
+  json_object_set_new(o, "spp_done", json_integer(spp));
+  json_object_set_new(o, "spp_target", json_integer(target));
+  json_object_set_new(o, "pass_end", json_integer(j->planned_end));
+  json_object_set_new(o, "progress", json_real(progress > 1.0 ? 1.0 : progress));
+  json_object_set_new(o, "samples_per_second",
+                      json_real(rate * j->spec.farm.width * (double)j->spec.farm.height));
+  json_object_set_new(
+      o, "eta_seconds",
+      rate > 0.0 && target > spp ? json_real((double)(target - spp) / rate) : json_null());
+  json_object_set_new(
+      o, "stop_reason",
+      j->stop != CV_STOP_RUNNING ? json_string(cv_stop_reason_name(j->stop)) : json_null());
+  json_object_set_new(o, "error", j->error[0] ? json_string(j->error) : json_null());
+  json_object_set_new(o, "units_merged", json_integer((json_int_t)st.units_merged));
+  json_object_set_new(o, "duplicates", json_integer((json_int_t)st.duplicates));
+  json_object_set_new(o, "reassigned", json_integer((json_int_t)st.reassigned));
+  json_object_set_new(o, "created_ms", json_integer(j->created_ms));
+  json_object_set_new(o, "finished_ms",
+                      j->finished_ms ? json_integer(j->finished_ms) : json_null());
+  if (last) {
+    json_t *e = json_object();
+    json_object_set_new(e, "spp", json_integer(last->spp));
+    json_object_set_new(e, "relmse", number_or_null(last->relmse));
+    json_object_set_new(e, "relmse_se", number_or_null(last->relmse_se));
+    json_object_set_new(e, "p95", number_or_null(last->p95));
+    json_object_set_new(e, "p99", number_or_null(last->p99));
+    json_object_set_new(e, "goal_value", number_or_null(last->goal_value));
+    json_object_set_new(e, "goal_se", number_or_null(last->goal_se));
+    json_object_set_new(o, "estimate", e);
+  } else {
+    json_object_set_new(o, "estimate", json_null());
+  }
+  char url[128];
+  json_t *outputs = json_object();
+  snprintf(url, sizeof url, "/api/jobs/%" PRIu64 "/result.exr", id);
+  if (j->has_result) json_object_set_new(outputs, "result", json_string(url));
+  snprintf(url, sizeof url, "/api/jobs/%" PRIu64 "/preview.png", id);
+  if (j->has_preview) json_object_set_new(outputs, "preview", json_string(url));
+  json_object_set_new(o, "outputs", outputs);
+  if (with_passes) {
+    json_t *passes = json_array();
+    for (size_t i = 0; i < j->num_history; i++)
+      json_array_append_new(passes, cv_report_pass(&j->history[i]));
+    json_object_set_new(o, "passes", passes);
+    json_object_set_new(o, "spec", cv_job_spec_to_json(&j->spec));
+  }
+  return o;
+}
+
+size_t cv_jobs_ids(const cv_jobs *js, uint64_t *ids, size_t max) {
+  for (size_t i = 0; i < js->num_jobs && i < max; i++) ids[i] = js->jobs[i]->id;
+  return js->num_jobs;
+}
+
+const char *cv_jobs_output(const cv_jobs *js, uint64_t id, const char *kind, char *why,
+                           size_t why_size) {
+  static __thread char path[4400];
+  const job *j = find_job(js, id);
+  if (!j) {
+    snprintf(why, why_size, "no job %" PRIu64, id);
+    return NULL;
+  }
+  int exr = strcmp(kind, "exr") == 0;
+  if (exr ? !j->has_result : !j->has_preview) {
+    snprintf(why, why_size, "job %" PRIu64 " is %s: %s", id, state_names[j->state],
+             exr ? "its result is written when it is done"
+                 : "the preview comes with its first analysed pass");
+    return NULL;
+  }
+  job_path(j, exr ? "result.exr" : "preview.png", path, sizeof path);
+  return path;
+}
+
+uint64_t cv_jobs_find_unfinished(const cv_jobs *js, const cv_job_spec *spec) {
+  json_t *want = cv_job_spec_to_json(spec);
+  uint64_t found = 0;
+  for (size_t i = 0; want && !found && i < js->num_jobs; i++) {
+    const job *j = js->jobs[i];
+    if (finished(j)) continue;
+    json_t *have = cv_job_spec_to_json(&j->spec);
+    if (have && json_equal(have, want)) found = j->id;
+    json_decref(have);
+  }
+  json_decref(want);
+  return found;
+}
+
+int cv_jobs_active(const cv_jobs *js, uint64_t id) {
+  const job *j = find_job(js, id);
+  return j && !finished(j);
+}
+
+void cv_jobs_get_totals(const cv_jobs *js, cv_jobs_totals *out) {
+  memset(out, 0, sizeof *out);
+  out->jobs = js->num_jobs;
+  for (size_t i = 0; i < js->num_jobs; i++) {
+    const job *j = js->jobs[i];
+    out->active += !finished(j);
+    out->done += j->state == JOB_DONE;
+    out->failed += j->state == JOB_FAILED;
+    out->cancelled += j->state == JOB_CANCELLED;
+  }
+  out->passes_analysed = js->passes_analysed;
+  out->units_recorded = js->units_recorded;
+}
