@@ -11,7 +11,9 @@
  * p50/p99/max latency of those GETs, for each N. The job ends with its
  * denoise and estimate (on the analysis thread), not timed as ingest.
  *
- *   build/bench/bench_ingest [N ...]       (default: 1 10 100)
+ *   build/bench/bench_ingest [--no-http] [N ...]       (default: 1 10 100)
+ *
+ * --no-http leaves the GETs out (the ingest rate without that load).
  *
  * What 100 real workers need: a unit is sized to about a second of work,
  * so 100 workers send ~100 units/s -- with 64x64 tiles, 36 MB/s of frames. */
@@ -40,6 +42,7 @@
 static cv_auth_key secret;
 static uint16_t port, http_port;
 static volatile int stop, http_stop;
+static int http_load = 1;
 
 static double now(void) {
   struct timespec ts;
@@ -268,7 +271,7 @@ static int run(int workers) {
   stop = http_stop = 0;
   latencies lat = {0};
   pthread_t poller;
-  pthread_create(&poller, NULL, http_thread, &lat);
+  if (http_load) pthread_create(&poller, NULL, http_thread, &lat);
   pthread_t *threads = calloc((size_t)workers, sizeof *threads);
   for (int i = 0; i < workers; i++) pthread_create(&threads[i], NULL, worker_thread, NULL);
   double t0 = now(), busy = 0.0;
@@ -286,7 +289,7 @@ static int run(int workers) {
   double seconds = now() - t0;
   http_stop = 1;
   /* The poller's last request needs the loop to be answered. */
-  for (int i = 0; i < 100 && pthread_tryjoin_np(poller, NULL) != 0; i++) {
+  for (int i = 0; http_load && i < 100 && pthread_tryjoin_np(poller, NULL) != 0; i++) {
     cv_worker_server_poll(server, 5);
     cv_http_api_run(api);
   }
@@ -305,13 +308,16 @@ static int run(int workers) {
       (double)st.units_merged * (16.0 + 36.0 + (double)TILE * TILE * CV_WIRE_PIXEL_BYTES);
   printf(
       "%4d simulated workers: %6llu units merged in %6.2f s: %7.0f units/s, %7.1f MB/s of "
-      "result frames; coordinator thread %.0f us/unit (its poll time, incl. waiting)%s\n"
-      "     GET /api/jobs/1 meanwhile: %zu answered (%zu failed), latency p50 %.2f ms, p99 %.2f "
-      "ms, max %.2f ms\n",
+      "result frames; coordinator thread %.0f us/unit (its poll time, incl. waiting)%s\n",
       workers, (unsigned long long)st.units_merged, seconds, (double)st.units_merged / seconds,
       bytes / seconds / 1e6, 1e6 * busy / (double)st.units_merged,
-      st.done ? "" : " -- did NOT finish", lat.count, lat.failed, quantile(&lat, 0.5),
-      quantile(&lat, 0.99), lat.count ? lat.ms[lat.count - 1] : 0.0);
+      st.done ? "" : " -- did NOT finish");
+  if (http_load)
+    printf(
+        "     GET /api/jobs/1 meanwhile: %zu answered (%zu failed), latency p50 %.2f ms, p99 "
+        "%.2f ms, max %.2f ms\n",
+        lat.count, lat.failed, quantile(&lat, 0.5), quantile(&lat, 0.99),
+        lat.count ? lat.ms[lat.count - 1] : 0.0);
   free(lat.ms);
   cv_farm_free(farm);
   char cmd[300];
@@ -327,7 +333,13 @@ int main(int argc, char **argv) {
   int counts[16] = {1, 10, 100}, n = 3;
   if (argc > 1) {
     n = 0;
-    for (int i = 1; i < argc && n < 16; i++) counts[n++] = atoi(argv[i]);
+    for (int i = 1; i < argc && n < 16; i++) {
+      if (strcmp(argv[i], "--no-http") == 0)
+        http_load = 0;
+      else
+        counts[n++] = atoi(argv[i]);
+    }
+    if (!n) counts[n++] = 1, counts[n++] = 10, counts[n++] = 100;
   }
   printf(
       "coordinator ingest: 1920x1088 frame, %dx%d tiles, %d spp per unit (%d bytes of pixels "

@@ -62,6 +62,8 @@ typedef struct job {
   char dir[4200];
   /* The analysis thread's in and out. */
   const cv_moments *frame;
+  const cv_merge *checkpoint; /* to write first, or NULL */
+  uint32_t checkpoint_pass;
   double render_seconds;
   int analysis_rc;
   char analysis_error[CV_ERROR_MESSAGE_MAX + 300];
@@ -173,6 +175,21 @@ static void fail_job(cv_jobs *js, job *j, const char *why) {
   store_job_logged(js, j);
 }
 
+/* The frame to disk, atomically (cv_merge_checkpoint_write), before the
+ * store's row says the job got there: a crash between the two leaves a
+ * checkpoint ahead of the row, which resume handles. */
+static void write_checkpoint(const job *j, const cv_merge *m, uint32_t pass, uint32_t spp) {
+  char path[4400];
+  cv_error err = {0};
+  char buf[CV_ERROR_MESSAGE_MAX + 300];
+  job_path(j, "frame.ckpt", path, sizeof path);
+  if (cv_merge_checkpoint_write(m, path, &err))
+    log_line("job %" PRIu64 " pass %u: checkpoint failed (a restart redoes it): %s", j->id, pass,
+             cv_error_format(&err, buf, sizeof buf));
+  else
+    log_line("job %" PRIu64 " pass %u (%u spp) checkpointed", j->id, pass, spp);
+}
+
 /* ---- the analysis thread ---- */
 
 /* The EXR attributes of a job's result beside the estimate's. */
@@ -205,6 +222,8 @@ static int result_attributes(const job *j, const cv_pass_loop *loop, cv_image *a
 static void analyse(job *j) {
   cv_error err = {0};
   char path[4400];
+  if (j->checkpoint) write_checkpoint(j, j->checkpoint, j->checkpoint_pass, j->planned_end);
+  j->checkpoint = NULL;
   int rc = cv_pass_loop_finish(j->loop, j->frame, j->render_seconds, &err);
   const cv_film *film = cv_pass_loop_film(j->loop);
   const cv_analysis *analysis = cv_pass_loop_analysis(j->loop);
@@ -270,21 +289,21 @@ static void on_farm_pass(void *user, uint64_t job_id, uint32_t pass, uint32_t sp
   cv_jobs *js = user;
   job *j = find_job(js, job_id);
   if (!j) return;
-  char path[4400];
-  cv_error err = {0};
-  char buf[CV_ERROR_MESSAGE_MAX + 300];
-  job_path(j, "frame.ckpt", path, sizeof path);
-  /* The frame first, then the row that points at it: a crash between the
-   * two leaves a checkpoint ahead of the row, which resume handles. */
-  if (cv_merge_checkpoint_write(m, path, &err))
-    log_line("job %" PRIu64 " pass %u: checkpoint failed (a restart redoes it): %s", job_id, pass,
-             cv_error_format(&err, buf, sizeof buf));
-  else
-    log_line("job %" PRIu64 " pass %u (%u spp) checkpointed", job_id, pass, spp);
   j->spp_merged = spp;
   flush_units(js, (uint64_t)(cv__monotonic_seconds() * 1000.0));
+  if (spp >= j->planned_end) {
+    /* The pass is whole and the farm has none of the job's units out: the
+     * frame holds still, so the analysis thread writes the checkpoint (a
+     * 2-megapixel frame is 350 MB: over a second this loop would not serve
+     * workers or HTTP). */
+    j->checkpoint = m;
+    j->checkpoint_pass = pass;
+    queue_analysis(js, j, cv_merge_frame(m));
+  } else {
+    /* Mid-pass the farm merges on at once: written here, while it holds. */
+    write_checkpoint(j, m, pass, spp);
+  }
   store_job_logged(js, j);
-  if (spp >= j->planned_end) queue_analysis(js, j, cv_merge_frame(m));
 }
 
 static void on_farm_unit(void *user, const cv_unit *u, uint64_t worker_id) {
