@@ -11,7 +11,7 @@
  * p50/p99/max latency of those GETs, for each N. The job ends with its
  * denoise and estimate (on the analysis thread), not timed as ingest.
  *
- *   build/bench/bench_ingest [--no-http] [N ...]       (default: 1 10 100)
+ *   build/bench/bench_ingest [--no-http] [--tile 32|64] [N ...]   (default: 1 10 100)
  *
  * --no-http leaves the GETs out (the ingest rate without that load).
  *
@@ -36,7 +36,8 @@
 #include <time.h>
 #include <unistd.h>
 
-#define TILE 64
+/* The tile side: 64 by default (--tile 32 for the daemon's default units). */
+static int TILE = 64;
 #define UNIT_SPP 4
 
 static cv_auth_key secret;
@@ -245,10 +246,12 @@ static int run(int workers) {
   if (cv_jobs_new(&jcfg, &jobs, &err)) return 1;
   const char *text =
       "{\"scene\":\"cornell-box\",\"spp\":64,\"pass_spp\":64,\"width\":1920,"
-      "\"height\":1088,\"tile\":64,\"unit_spp\":4}"; /* whole tiles: full-size results */
+      "\"height\":1088,\"tile\":%d,\"unit_spp\":4}"; /* whole tiles: full-size results */
   cv_job_spec spec;
   uint64_t job;
-  if (cv_job_spec_parse(text, strlen(text), &spec, &err) ||
+  char job_text[256];
+  snprintf(job_text, sizeof job_text, text, TILE);
+  if (cv_job_spec_parse(job_text, strlen(job_text), &spec, &err) ||
       cv_jobs_submit(jobs, &spec, &job, &err)) {
     fprintf(stderr, "%s\n", err.message);
     return 1;
@@ -336,6 +339,9 @@ int main(int argc, char **argv) {
     for (int i = 1; i < argc && n < 16; i++) {
       if (strcmp(argv[i], "--no-http") == 0)
         http_load = 0;
+      else if (strcmp(argv[i], "--tile") == 0 && i + 1 < argc &&
+               (atoi(argv[i + 1]) == 32 || atoi(argv[i + 1]) == 64))
+        TILE = atoi(argv[++i]);
       else
         counts[n++] = atoi(argv[i]);
     }

@@ -59,7 +59,7 @@ typedef struct cv_farm_job_spec {
 } cv_farm_job_spec;
 
 /* The defaults of a job (one place for the command line and the HTTP API):
- * 256x256, seed 1, depth 8, roulette from 3, tiles 32, units of 16 spp,
+ * 256x256, seed 1, depth 8, roulette from 3, tiles 32, units of 64 spp,
  * passes of 64, priority 0; no scene and no sample count. */
 void cv_farm_job_spec_default(cv_farm_job_spec *spec);
 
@@ -115,13 +115,44 @@ void cv_farm_worker_lost(cv_farm *f, uint64_t worker_id);
 int cv_farm_result(cv_farm *f, uint64_t worker_id, const cv_msg_unit_result *r, int *merged,
                    uint64_t *cancel_holder, cv_error *err);
 
+/* A job fails at this many unit failures (UNIT_FAILED from its workers,
+ * over its life): one can be a worker's own trouble, a few mean no worker
+ * can render the job (a scene that does not load, a camera refused). */
+#define CV_FARM_MAX_UNIT_FAILURES 3
+
+/* A UNIT_FAILED from the worker: the unit goes back to pending at once (to
+ * the next request) and counts against its job; at CV_FARM_MAX_UNIT_FAILURES
+ * the job fails: it is taken out of the scheduler like a cancelled one (no
+ * more units, late results dropped), its status says failed with this
+ * message (borrowed, copied; if empty, code's name), the job-failed callback
+ * is called, and the units of the job that other workers (or this one)
+ * still held come back in leased[0..max) for UNIT_CANCEL, *count saying how
+ * many there were (possibly > max; 0 while the job goes on). Returns 0,
+ * or CV_ENOTFOUND (with err) when the worker does not hold the unit -- a
+ * late report (the lease expired, the unit is done, the job cancelled or
+ * failed), to be ignored; nothing changes then. */
+int cv_farm_unit_failed(cv_farm *f, uint64_t worker_id, uint64_t unit_id, int code,
+                        const char *message, cv_unit *leased, size_t max, size_t *count,
+                        cv_error *err);
+
+/* Called once when a job fails (cv_farm_unit_failed), after the farm has
+ * taken it out of the scheduler; message is borrowed for the call (the last
+ * unit failure's). */
+typedef void (*cv_farm_job_failed_cb)(void *user, uint64_t job_id, const char *message);
+void cv_farm_on_job_failed(cv_farm *f, cv_farm_job_failed_cb cb, void *user);
+
 typedef struct cv_farm_job_status {
   int done;            /* every sample merged */
   int cancelled;       /* cv_farm_cancel_job: no more units are handed out */
+  int failed;          /* CV_FARM_MAX_UNIT_FAILURES units failed: ended as if cancelled */
   uint32_t spp;        /* the job's sample count */
   uint32_t spp_merged; /* every pixel has at least this many */
   uint32_t pass;       /* 1-based */
   uint64_t units_merged, duplicates, reassigned;
+  uint32_t unit_failures; /* UNIT_FAILED reports counted against it */
+  /* Why it failed (the message of the unit failure that failed it), "" if
+   * it has not. */
+  char error[CV_WIRE_TEXT_MAX + 1];
 } cv_farm_job_status;
 
 /* CV_ENOTFOUND for an unknown job. */
@@ -133,8 +164,8 @@ size_t cv_farm_job_ids(const cv_farm *f, uint64_t *ids, size_t max);
 /* Cancels a job that is not done: its units are no longer handed out and
  * late results are dropped. The units that were leased come back in
  * leased[0..max) (their holders are to be sent UNIT_CANCEL); *count says
- * how many there were. Returns 0, CV_ENOTFOUND, or CV_EINVAL (done or
- * cancelled already, with err). */
+ * how many there were. Returns 0, CV_ENOTFOUND, or CV_EINVAL (done,
+ * cancelled or failed already, with err). */
 int cv_farm_cancel_job(cv_farm *f, uint64_t job_id, cv_unit *leased, size_t max, size_t *count,
                        cv_error *err);
 

@@ -20,9 +20,10 @@
  * k units, never a scan of the units (a per-job cursor plus a min-heap of
  * handed-back units); a lookup by unit id O(log P); heartbeat
  * O(c (log P + log L)); expire O(log n + log L + W) per expired unit, and
- * worker_lost the same per unit held; complete O(log P + log L + W);
- * cancel_job O(n + P). Memory: 24 bytes per unit of a current pass, 4 more
- * reserved for its re-queue slot, plus 24 per leased unit. */
+ * worker_lost the same per unit held, release the same for its one unit;
+ * complete O(log P + log L + W); cancel_job O(n + P). Memory: 24 bytes per
+ * unit of a current pass, 4 more reserved for its re-queue slot, plus 24 per
+ * leased unit. */
 #ifndef CV_SCHEDULER_H
 #define CV_SCHEDULER_H
 
@@ -103,6 +104,13 @@ size_t cv_scheduler_expire(cv_scheduler *s, uint64_t now_ms);
 
 /* Hands back to pending every unit worker_id holds. Returns how many. */
 size_t cv_scheduler_worker_lost(cv_scheduler *s, uint64_t worker_id);
+
+/* Hands unit_id back to pending at once if worker_id holds its lease (the
+ * worker could not render it: the unit goes to the next request, lowest id
+ * first, and counts as reassigned). Returns 0, or CV_ENOTFOUND if worker_id
+ * does not hold it (a late report: the lease expired, the unit is done, its
+ * job cancelled), changing nothing. */
+int cv_scheduler_release(cv_scheduler *s, uint64_t unit_id, uint64_t worker_id);
 
 /* Records a unit's result from worker_id. The first completion is accepted
  * whoever sends it, even of a unit never leased or leased to another

@@ -25,7 +25,9 @@ typedef struct job {
   size_t scene; /* index into cv_farm.scenes (which may move as it grows) */
   cv_merge *merge;
   uint32_t pass, pass_end; /* current pass (1-based) ends at pass_end samples */
-  int done, cancelled;
+  int done, cancelled, failed;
+  uint32_t unit_failures;
+  char error[CV_WIRE_TEXT_MAX + 1]; /* set when it fails */
   uint64_t units_merged;
 } job;
 
@@ -40,11 +42,18 @@ struct cv_farm {
   void *on_pass_user;
   cv_farm_unit_cb on_unit;
   void *on_unit_user;
+  cv_farm_job_failed_cb on_job_failed;
+  void *on_job_failed_user;
 };
 
 void cv_farm_on_unit(cv_farm *f, cv_farm_unit_cb cb, void *user) {
   f->on_unit = cb;
   f->on_unit_user = user;
+}
+
+void cv_farm_on_job_failed(cv_farm *f, cv_farm_job_failed_cb cb, void *user) {
+  f->on_job_failed = cb;
+  f->on_job_failed_user = user;
 }
 
 void cv_farm_on_pass(cv_farm *f, cv_farm_pass_cb cb, void *user) {
@@ -188,7 +197,7 @@ void cv_farm_job_spec_default(cv_farm_job_spec *spec) {
   spec->max_depth = 8;
   spec->rr_start_depth = 3;
   spec->tile = 32;
-  spec->unit_spp = 16;
+  spec->unit_spp = 64;
   spec->pass_spp = 64;
 }
 
@@ -374,14 +383,42 @@ int cv_farm_result(cv_farm *f, uint64_t worker_id, const cv_msg_unit_result *r, 
   return CV_OK;
 }
 
+int cv_farm_unit_failed(cv_farm *f, uint64_t worker_id, uint64_t unit_id, int code,
+                        const char *message, cv_unit *leased, size_t max, size_t *count,
+                        cv_error *err) {
+  *count = 0;
+  cv_unit u;
+  job *j = NULL;
+  /* Only the holder's report counts: after an expiry the unit may be with
+   * another worker (who may well render it), and a job that failed or was
+   * cancelled has left the scheduler, so its late reports land here too. */
+  if (cv_scheduler_unit(f->sched, unit_id, &u) != CV_OK || !(j = find_job(f, u.job_id)) ||
+      cv_scheduler_release(f->sched, unit_id, worker_id) != CV_OK)
+    return cv_error_set(err, CV_ENOTFOUND, "UNIT_FAILED", 0,
+                        "unit %llu is not held by worker %llu (a late report)",
+                        (unsigned long long)unit_id, (unsigned long long)worker_id);
+  j->unit_failures++;
+  if (j->unit_failures < CV_FARM_MAX_UNIT_FAILURES) return CV_OK;
+  *count = cv_scheduler_cancel_job(f->sched, j->id, leased, max);
+  j->failed = 1;
+  snprintf(j->error, sizeof j->error, "%s", message && *message ? message : cv_strerror(code));
+  /* Copies: the callback may add jobs, which moves f->jobs. */
+  uint64_t id = j->id;
+  char text[sizeof j->error];
+  memcpy(text, j->error, sizeof text);
+  if (f->on_job_failed) f->on_job_failed(f->on_job_failed_user, id, text);
+  return CV_OK;
+}
+
 int cv_farm_extend_job(cv_farm *f, uint64_t job_id, uint32_t spp, cv_error *err) {
   job *j = find_job(f, job_id);
   if (!j)
     return cv_error_set(err, CV_ENOTFOUND, "job", 0, "no job %llu", (unsigned long long)job_id);
-  if (!j->done || j->cancelled || spp <= j->spec.spp || spp > CV_WIRE_MAX_SPP)
+  if (!j->done || j->cancelled || j->failed || spp <= j->spec.spp || spp > CV_WIRE_MAX_SPP)
     return cv_error_set(err, CV_EINVAL, "job", 0, "job %llu (%s, %u spp) cannot go on to %u spp",
                         (unsigned long long)job_id,
                         j->cancelled ? "cancelled"
+                        : j->failed  ? "failed"
                         : j->done    ? "done"
                                      : "running",
                         j->spec.spp, spp);
@@ -398,6 +435,9 @@ int cv_farm_job_status_get(const cv_farm *f, uint64_t job_id, cv_farm_job_status
   (void)cv_scheduler_job_stats_get(f->sched, job_id, &st);
   out->done = j->done;
   out->cancelled = j->cancelled;
+  out->failed = j->failed;
+  snprintf(out->error, sizeof out->error, "%s", j->error);
+  out->unit_failures = j->unit_failures;
   out->spp = j->spec.spp;
   out->spp_merged = cv_merge_frame_samples(j->merge);
   out->pass = j->pass;
@@ -418,6 +458,9 @@ int cv_farm_cancel_job(cv_farm *f, uint64_t job_id, cv_unit *leased, size_t max,
   job *j = find_job(f, job_id);
   if (!j)
     return cv_error_set(err, CV_ENOTFOUND, "job", 0, "no job %llu", (unsigned long long)job_id);
+  if (j->failed)
+    return cv_error_set(err, CV_EINVAL, "job", 0, "job %llu failed already: %s",
+                        (unsigned long long)job_id, j->error);
   if (j->done || j->cancelled)
     return cv_error_set(err, CV_EINVAL, "job", 0, "job %llu is %s already",
                         (unsigned long long)job_id, j->done ? "done" : "cancelled");

@@ -306,6 +306,19 @@ static void on_farm_pass(void *user, uint64_t job_id, uint32_t pass, uint32_t sp
   store_job_logged(js, j);
 }
 
+/* Units of the job failed on CV_FARM_MAX_UNIT_FAILURES occasions (its
+ * scene does not load on the workers, its camera is refused): the farm has
+ * stopped it; it ends failed with the workers' reason. */
+static void on_farm_job_failed(void *user, uint64_t job_id, const char *message) {
+  cv_jobs *js = user;
+  job *j = find_job(js, job_id);
+  if (!j || finished(j)) return;
+  cv_pass_loop_cancel(j->loop);
+  char why[CV_ERROR_MESSAGE_MAX];
+  snprintf(why, sizeof why, "the workers cannot render it: %s", message);
+  fail_job(js, j, why);
+}
+
 static void on_farm_unit(void *user, const cv_unit *u, uint64_t worker_id) {
   cv_jobs *js = user;
   job *j = find_job(js, u->job_id);
@@ -392,6 +405,7 @@ int cv_jobs_new(const cv_jobs_config *config, cv_jobs **out, cv_error *err) {
   js->thread_started = 1;
   cv_farm_on_pass(config->farm, on_farm_pass, js);
   cv_farm_on_unit(config->farm, on_farm_unit, js);
+  cv_farm_on_job_failed(config->farm, on_farm_job_failed, js);
   *out = js;
   return CV_OK;
 }
@@ -407,6 +421,7 @@ void cv_jobs_free(cv_jobs *js) {
   flush_units(js, 0);
   cv_farm_on_pass(js->cfg.farm, NULL, NULL);
   cv_farm_on_unit(js->cfg.farm, NULL, NULL);
+  cv_farm_on_job_failed(js->cfg.farm, NULL, NULL);
   for (size_t i = 0; i < js->num_jobs; i++) {
     cv_pass_loop_release(js->jobs[i]->loop);
     free(js->jobs[i]->history);
@@ -454,8 +469,9 @@ static int resolve_scene(cv_jobs *js, cv_job_spec *spec, cv_error *err) {
             : cv_farm_add_builtin_scene(js->cfg.farm, dir, spec->scene, spec->farm.scene_hash, err);
 }
 
-/* A job in memory with its pass loop, not yet in the farm. */
-static int new_job(cv_jobs *js, const cv_job_spec *spec, uint64_t id, job **out, cv_error *err) {
+/* Room for one more job in the list and in the analysis thread's lists
+ * (each holds a job at most once, so they never need more than the jobs). */
+static int reserve_job(cv_jobs *js, cv_error *err) {
   if (js->num_jobs == js->cap_jobs) {
     size_t cap = js->cap_jobs ? 2 * js->cap_jobs : 16;
     job **grown = realloc(js->jobs, cap * sizeof *grown);
@@ -470,6 +486,13 @@ static int new_job(cv_jobs *js, const cv_job_spec *spec, uint64_t id, job **out,
     if (!q || !d) return cv_error_set(err, CV_ENOMEM, NULL, 0, "out of memory");
     js->cap_jobs = cap;
   }
+  return CV_OK;
+}
+
+/* A job in memory with its pass loop, not yet in the farm. */
+static int new_job(cv_jobs *js, const cv_job_spec *spec, uint64_t id, job **out, cv_error *err) {
+  int rc = reserve_job(js, err);
+  if (rc) return rc;
   job *j = calloc(1, sizeof *j);
   if (!j) return cv_error_set(err, CV_ENOMEM, NULL, 0, "out of memory");
   j->id = id;
@@ -481,7 +504,7 @@ static int new_job(cv_jobs *js, const cv_job_spec *spec, uint64_t id, job **out,
       .denoiser = js->cfg.denoiser,
       .threads = js->cfg.analysis_threads,
   };
-  int rc = cv_pass_loop_new(&cfg, &j->loop, err);
+  rc = cv_pass_loop_new(&cfg, &j->loop, err);
   if (rc) {
     free(j);
     return rc;
@@ -713,20 +736,8 @@ static int resume_one(cv_jobs *js, const stored_job *sj, cv_error *err) {
 /* A finished job of an earlier run, for the API: its row and passes, no
  * pass loop and nothing in the farm. */
 static int load_finished(cv_jobs *js, const stored_job *sj, cv_error *err) {
-  if (js->num_jobs == js->cap_jobs) {
-    size_t cap = js->cap_jobs ? 2 * js->cap_jobs : 16;
-    job **grown = realloc(js->jobs, cap * sizeof *grown);
-    if (!grown) return cv_error_set(err, CV_ENOMEM, NULL, 0, "out of memory");
-    js->jobs = grown;
-    pthread_mutex_lock(&js->mu);
-    job **q = realloc(js->queue, cap * sizeof *q);
-    if (q) js->queue = q;
-    job **d = q ? realloc(js->done, cap * sizeof *d) : NULL;
-    if (d) js->done = d;
-    pthread_mutex_unlock(&js->mu);
-    if (!q || !d) return cv_error_set(err, CV_ENOMEM, NULL, 0, "out of memory");
-    js->cap_jobs = cap;
-  }
+  int rc = reserve_job(js, err);
+  if (rc) return rc;
   job *j = calloc(1, sizeof *j);
   if (!j) return cv_error_set(err, CV_ENOMEM, NULL, 0, "out of memory");
   j->id = sj->id;
@@ -746,7 +757,7 @@ static int load_finished(cv_jobs *js, const stored_job *sj, cv_error *err) {
   j->finished_ms = sj->finished_ms;
   snprintf(j->dir, sizeof j->dir, "%s/jobs/%" PRIu64, js->state_dir, j->id);
   stored_passes passes = {0};
-  int rc = cv_store_passes_each(js->cfg.store, j->id, collect_pass, &passes, err);
+  rc = cv_store_passes_each(js->cfg.store, j->id, collect_pass, &passes, err);
   j->history = passes.records;
   j->num_history = passes.count;
   char path[4400];
@@ -802,6 +813,20 @@ int cv_jobs_resume(cv_jobs *js, size_t *resumed, cv_error *err) {
 
 /* ---- the loop ---- */
 
+typedef struct pass_row {
+  cv_jobs *js;
+  const job *j;
+  uint32_t pass;
+  const cv_pass_record *record;
+} pass_row;
+
+static int store_pass_and_job(void *user, cv_error *err) {
+  const pass_row *p = user;
+  int rc =
+      cv_store_pass_put(p->js->cfg.store, p->j->id, p->pass, p->j->planned_end, p->record, err);
+  return rc ? rc : store_job(p->js, p->j, err);
+}
+
 /* The analysis thread is done with j: take its history, store the pass,
  * and go on or finish. */
 static void apply_analysis(cv_jobs *js, job *j) {
@@ -838,8 +863,8 @@ static void apply_analysis(cv_jobs *js, job *j) {
     j->finished_ms = wall_ms();
   }
   /* The pass and the decision together: a restart sees both or neither. */
-  if (cv_store_pass_put(js->cfg.store, j->id, (uint32_t)n, j->planned_end, &h[n - 1], &err) ||
-      store_job(js, j, &err))
+  pass_row row = {js, j, (uint32_t)n, &h[n - 1]};
+  if (cv_store_transaction(js->cfg.store, store_pass_and_job, &row, &err))
     log_line("job %" PRIu64 ": cannot store pass %zu: %s", j->id, n,
              cv_error_format(&err, buf, sizeof buf));
   const cv_pass_record *r = &h[n - 1];

@@ -551,6 +551,17 @@ size_t cv_scheduler_worker_lost(cv_scheduler *s, uint64_t worker_id) {
   return count;
 }
 
+int cv_scheduler_release(cv_scheduler *s, uint64_t unit_id, uint64_t worker_id) {
+  if (!s || worker_id == 0) return CV_ENOTFOUND;
+  uint32_t idx;
+  int old;
+  job *j = find_unit(s, unit_id, &idx, &old);
+  if (!j || old || j->units[idx].state != UNIT_LEASED || j->units[idx].holder != worker_id)
+    return CV_ENOTFOUND;
+  hand_back(s, j, idx);
+  return CV_OK;
+}
+
 cv_unit_outcome cv_scheduler_complete(cv_scheduler *s, uint64_t unit_id, uint64_t worker_id,
                                       cv_unit *unit_out) {
   (void)worker_id; /* results are deterministic: who sent one does not matter */

@@ -1,10 +1,10 @@
 /* worker_server.c: worker connections on one thread (cv_worker_server.h).
  * Each connection is a small state machine: HELLO -> CHALLENGE, AUTH ->
- * WELCOME or REFUSED, then a session of requests, heartbeats, results and
- * scene downloads. Reads go through a cv_wire_reader; writes queue in a
- * buffer flushed when the socket takes them, and scene files are streamed
- * chunk by chunk only while that buffer is short, so one slow worker never
- * holds a whole scene in memory. */
+ * WELCOME or REFUSED, then a session of requests, heartbeats, results, unit
+ * failures and scene downloads. Reads go through a cv_wire_reader; writes
+ * queue in a buffer flushed when the socket takes them, and scene files are
+ * streamed chunk by chunk only while that buffer is short, so one slow
+ * worker never holds a whole scene in memory. */
 #include "cv_worker_server.h"
 
 #include <arpa/inet.h>
@@ -277,6 +277,28 @@ static void stream_scene(conn *c) {
 
 /* ---- frames ---- */
 
+/* A unit the worker could not render: it goes to the next request, and a
+ * job that fails with it has its other units cancelled on their holders.
+ * A report for a unit the worker no longer holds is a late one, crossed
+ * with an expiry or a cancel: logged and ignored, the session goes on. */
+static void unit_failed(cv_worker_server *s, conn *c, const cv_msg_unit_failed *uf) {
+  static cv_unit leased[1024]; /* more are cancelled too, just not told: their results drop */
+  size_t count = 0;
+  cv_error err = {0};
+  if (cv_farm_unit_failed(s->farm, c->worker_id, uf->unit_id, uf->code, uf->message, leased,
+                          sizeof leased / sizeof leased[0], &count, &err)) {
+    log_line("worker %llu (%s): UNIT_FAILED ignored: %s", (unsigned long long)c->worker_id, c->name,
+             err.message);
+    return;
+  }
+  log_line("worker %llu (%s): unit %llu failed (%s): %s", (unsigned long long)c->worker_id, c->name,
+           (unsigned long long)uf->unit_id, cv_strerror(uf->code), uf->message);
+  if (count)
+    cv_worker_server_cancel_units(
+        s, leased,
+        count < sizeof leased / sizeof leased[0] ? count : sizeof leased / sizeof leased[0]);
+}
+
 static void handle(cv_worker_server *s, conn *c, const cv_wire_msg *m, uint64_t now) {
   static cv_wire_msg out;
   char text[CV_ERROR_MESSAGE_MAX + 64];
@@ -348,6 +370,9 @@ static void handle(cv_worker_server *s, conn *c, const cv_wire_msg *m, uint64_t 
           }
           return;
         }
+        case CV_MSG_UNIT_FAILED:
+          unit_failed(s, c, &m->u.unit_failed);
+          return;
         case CV_MSG_SCENE_REQUEST: {
           uint64_t size = 0;
           const char *path = cv_farm_scene_path(s->farm, m->u.scene_request_hash, &size);
@@ -413,9 +438,12 @@ static void on_readable(cv_worker_server *s, conn *c, uint64_t now) {
     if (rc == 0) continue;
     rc = cv_wire_decode(c->reader.header.type, c->reader.payload, c->reader.payload_len, &m, &err);
     if (rc) {
-      log_line("%s (%s): bad %s: %s", c->peer, c->name[0] ? c->name : "?",
-               cv_wire_type_name(c->reader.header.type), err.message);
-      fail_conn(c, rc, err.message);
+      /* The decoder's message names the field; the peer is told the type. */
+      char text[CV_ERROR_MESSAGE_MAX + 32];
+      snprintf(text, sizeof text, "bad %s: %s", cv_wire_type_name(c->reader.header.type),
+               err.message);
+      log_line("%s (%s): %s", c->peer, c->name[0] ? c->name : "?", text);
+      fail_conn(c, rc, text);
       return;
     }
     handle(s, c, &m, now);

@@ -10,4 +10,8 @@
  * b) = cv_crc32c(cv_crc32c(0, a), b). */
 uint32_t cv_crc32c(uint32_t crc, const void *data, size_t len);
 
+/* The same by table, whatever the CPU (cv_crc32c uses the CPU's crc32
+ * instruction where there is one); for tests that compare the two. */
+uint32_t cv__crc32c_portable(uint32_t crc, const void *data, size_t len);
+
 #endif

@@ -18,7 +18,7 @@
 #include <stdint.h>
 
 #define CV_WIRE_MAGIC "CVRG"
-#define CV_WIRE_VERSION 1
+#define CV_WIRE_VERSION 2
 #define CV_WIRE_HEADER_BYTES 16
 
 #define CV_WIRE_NONCE_BYTES 32
@@ -54,7 +54,8 @@ typedef enum cv_wire_type {
   CV_MSG_SCENE_CHUNK = 12,   /* coordinator: a piece of it */
   CV_MSG_ERROR = 13,         /* either side: a protocol error, then close */
   CV_MSG_BYE = 14,           /* either side: closing cleanly */
-  CV_MSG_TYPE_MAX = 14,
+  CV_MSG_UNIT_FAILED = 15,   /* worker: this unit cannot be rendered here, why */
+  CV_MSG_TYPE_MAX = 15,
 } cv_wire_type;
 
 /* Static name of a message type ("HELLO"), "?" if unknown. */
@@ -118,6 +119,15 @@ typedef struct cv_msg_error {
   char message[CV_WIRE_TEXT_MAX + 1];
 } cv_msg_error;
 
+/* A unit the worker cannot render (its scene does not load, its camera is
+ * refused, the render fails): the session goes on, the unit goes back to
+ * the coordinator, which fails the job after a few of these. */
+typedef struct cv_msg_unit_failed {
+  uint64_t unit_id;
+  int32_t code; /* a CV_E* code: negative */
+  char message[CV_WIRE_TEXT_MAX + 1];
+} cv_msg_unit_failed;
+
 /* One message of any type. */
 typedef struct cv_wire_msg {
   uint32_t type; /* cv_wire_type */
@@ -135,6 +145,7 @@ typedef struct cv_wire_msg {
     unsigned char scene_request_hash[CV_WIRE_HASH_BYTES]; /* SCENE_REQUEST */
     cv_msg_scene_chunk chunk;
     cv_msg_error error;
+    cv_msg_unit_failed unit_failed;
   } u; /* BYE has no body */
 } cv_wire_msg;
 

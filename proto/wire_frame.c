@@ -29,6 +29,7 @@ static const struct {
     [CV_MSG_SCENE_CHUNK] = {"SCENE_CHUNK", CV_WIRE_HASH_BYTES + 8 + 8 + 4 + CV_WIRE_MAX_CHUNK},
     [CV_MSG_ERROR] = {"ERROR", 4 + 2 + CV_WIRE_TEXT_MAX},
     [CV_MSG_BYE] = {"BYE", 0},
+    [CV_MSG_UNIT_FAILED] = {"UNIT_FAILED", 8 + 4 + 2 + CV_WIRE_TEXT_MAX},
 };
 
 const char *cv_wire_type_name(uint32_t type) {

@@ -97,6 +97,15 @@ static int check_chunk(const cv_msg_scene_chunk *c, cv_error *err) {
   return CV_OK;
 }
 
+/* A failure with code 0 (CV_OK) or above would say nothing. */
+static int check_unit_failed(const cv_msg_unit_failed *f, cv_error *err) {
+  if (f->code >= 0)
+    return cv_error_set(err, CV_EINVAL, "UNIT_FAILED", 0,
+                        "unit %llu: code %d, a failure needs a negative CV_E* code",
+                        (unsigned long long)f->unit_id, (int)f->code);
+  return CV_OK;
+}
+
 /* ---- encode ---- */
 
 static int encode_body(const cv_wire_msg *m, cv_wire_buf *b, cv_error *err) {
@@ -200,6 +209,18 @@ static int encode_body(const cv_wire_msg *m, cv_wire_buf *b, cv_error *err) {
       return CV_OK;
     case CV_MSG_BYE:
       return CV_OK;
+    case CV_MSG_UNIT_FAILED: {
+      const cv_msg_unit_failed *f = &m->u.unit_failed;
+      if (!text_ok(f->message, CV_WIRE_TEXT_MAX, &n1))
+        return cv_error_set(err, CV_ELIMIT, "UNIT_FAILED", 0, "message over %d bytes",
+                            CV_WIRE_TEXT_MAX);
+      int rc = check_unit_failed(f, err);
+      if (rc) return rc;
+      cv__ww_uint(b, f->unit_id, 8);
+      cv__ww_uint(b, (uint32_t)f->code, 4);
+      put_text(b, f->message, n1);
+      return CV_OK;
+    }
   }
   return cv_error_set(err, CV_EINVAL, "frame", 0, "unknown message type %u", m->type);
 }
@@ -331,6 +352,13 @@ static int decode_body(uint32_t type, cv__wr *r, cv_wire_msg *m, cv_error *err) 
       return get_text(r, m->u.error.message, CV_WIRE_TEXT_MAX, name, "message", err);
     case CV_MSG_BYE:
       return CV_OK;
+    case CV_MSG_UNIT_FAILED: {
+      cv_msg_unit_failed *f = &m->u.unit_failed;
+      f->unit_id = cv__wr_uint(r, 8, "unit id");
+      f->code = (int32_t)(uint32_t)cv__wr_uint(r, 4, "code");
+      rc = get_text(r, f->message, CV_WIRE_TEXT_MAX, name, "message", err);
+      return rc || r->failed ? rc : check_unit_failed(f, err);
+    }
   }
   return cv_error_set(err, CV_EPARSE, "frame", 0, "unknown message type %u", type);
 }

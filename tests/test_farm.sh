@@ -77,7 +77,7 @@ exec 3<>"/dev/tcp/127.0.0.1/$port"
 printf 'GET / HTTP/1.0\r\n\r\n' >&3
 exec 3>&-
 exec 3<>"/dev/tcp/127.0.0.1/$port"
-printf 'CVRG\001\000\001\000\144\000\000\000\000\000\000\000abc' >&3
+printf 'CVRG\002\000\001\000\144\000\000\000\000\000\000\000abc' >&3
 exec 3>&-
 for i in 1 2 3; do start_worker three "$i"; done
 wait_coordinator three

@@ -3,10 +3,13 @@
  * renderer, pack them as the wire does, and hand the results back; with 1
  * or 3 workers, with results out of order, duplicated, and with a worker
  * that vanishes (its units expire and go to others), the merged frame is
- * bit-identical. Results that do not match their unit are refused. */
+ * bit-identical. Results that do not match their unit are refused. A unit
+ * a worker cannot render goes to another at once; a few such failures fail
+ * the job, once, and drop its late results. */
 #include "cv_farm.h"
 #include "cv_merge.h"
 #include "cv_render.h"
+#include "cv_scheduler.h"
 #include "cv_test.h"
 #include "test_util.h"
 
@@ -35,12 +38,12 @@ static void render(const cv_msg_unit_assign *a, unsigned char *pixels) {
   cv_moments_free(&m);
 }
 
-static cv_farm *new_job(uint64_t *job) {
-  cv_farm *f;
+/* Adds the test job (of the given priority) to f. */
+static void add_job(cv_farm *f, int priority, uint64_t *job) {
   cv_error err = {0};
-  ASSERT_OK(cv_farm_new(1000, &f, &err));
   cv_farm_job_spec spec = {0};
   ASSERT_OK(cv_farm_add_scene(f, scene_path, "cornell-box.builtin", spec.scene_hash, &err));
+  spec.priority = priority;
   spec.width = W;
   spec.height = H;
   spec.seed = 11;
@@ -51,7 +54,26 @@ static cv_farm *new_job(uint64_t *job) {
   spec.tile = 16;
   spec.unit_spp = 3;
   if (cv_farm_add_job(f, &spec, job, &err)) CV_FAIL("add job: %s", err.message);
+}
+
+static cv_farm *new_job(uint64_t *job) {
+  cv_farm *f;
+  ASSERT_OK(cv_farm_new(1000, &f, NULL));
+  add_job(f, 0, job);
   return f;
+}
+
+/* Renders a unit and hands its result back from worker; returns merged. */
+static int deliver(cv_farm *f, uint64_t worker, const cv_msg_unit_assign *a) {
+  static unsigned char px[16 * 16 * CV_WIRE_PIXEL_BYTES];
+  render(a, px);
+  cv_msg_unit_result r = {a->unit_id,   a->x0,      a->y0, a->tile_w, a->tile_h,
+                          a->spp_begin, a->spp_end, 0.0f,  px};
+  int merged;
+  uint64_t other;
+  cv_error err = {0};
+  if (cv_farm_result(f, worker, &r, &merged, &other, &err)) CV_FAIL("result: %s", err.message);
+  return merged;
 }
 
 static uint64_t rng = 99;
@@ -127,6 +149,147 @@ static void test_bit_identical(void) {
   cv_farm_free(one);
   cv_farm_free(three);
   cv_farm_free(chaos);
+}
+
+typedef struct failures_seen {
+  int calls;
+  uint64_t job;
+  char message[CV_WIRE_TEXT_MAX + 1];
+} failures_seen;
+
+static void on_job_failed(void *user, uint64_t job, const char *message) {
+  failures_seen *seen = user;
+  seen->calls++;
+  seen->job = job;
+  snprintf(seen->message, sizeof seen->message, "%s", message);
+}
+
+/* A unit a worker cannot render goes to another worker at once and the job
+ * goes on; CV_FARM_MAX_UNIT_FAILURES of them fail the job, once. */
+static void test_unit_failures(void) {
+  uint64_t job;
+  cv_farm *f = new_job(&job);
+  failures_seen seen = {0};
+  cv_farm_on_job_failed(f, on_job_failed, &seen);
+  cv_msg_unit_assign a, b;
+  static cv_unit leased[16];
+  size_t count = 99;
+  cv_error err = {0};
+  cv_farm_job_status st;
+
+  /* One failure: the unit is pending again, the next request gets it, and
+   * another worker's result for it counts as usual. */
+  ASSERT_EQ(cv_farm_next(f, 1, 0, &a, 1), 1u);
+  ASSERT_OK(cv_farm_unit_failed(f, 1, a.unit_id, CV_EIO, "unit 1: cannot load the scene", leased,
+                                16, &count, &err));
+  ASSERT_EQ(count, 0u);
+  ASSERT_OK(cv_farm_job_status_get(f, job, &st));
+  ASSERT_EQ(st.unit_failures, 1u);
+  ASSERT_EQ(st.failed, 0);
+  ASSERT_EQ(st.error[0], '\0');
+  ASSERT_EQ(seen.calls, 0);
+  ASSERT_EQ(cv_farm_next(f, 2, 0, &b, 1), 1u);
+  ASSERT_EQ(b.unit_id, a.unit_id);
+  /* The first worker's report again (or one for a unit it never held) is
+   * late: ignored, not counted. */
+  cv_error_clear(&err);
+  ASSERT_EQ(cv_farm_unit_failed(f, 1, a.unit_id, CV_EIO, "again", leased, 16, &count, &err),
+            CV_ENOTFOUND);
+  ASSERT_TRUE(strstr(err.message, "not held by worker 1") != NULL);
+  ASSERT_EQ(cv_farm_unit_failed(f, 1, 999999, CV_EIO, "unknown", leased, 16, &count, NULL),
+            CV_ENOTFOUND);
+  ASSERT_OK(cv_farm_job_status_get(f, job, &st));
+  ASSERT_EQ(st.unit_failures, 1u);
+  ASSERT_EQ(deliver(f, 2, &b), 1);
+  /* Worker 2 finishes the job alone; the frame is the one of a run without
+   * failures. */
+  for (int round = 0; round < 1000; round++) {
+    ASSERT_OK(cv_farm_job_status_get(f, job, &st));
+    if (st.done) break;
+    while (cv_farm_next(f, 2, 0, &b, 1) == 1) ASSERT_EQ(deliver(f, 2, &b), 1);
+  }
+  ASSERT_TRUE(st.done && !st.failed);
+  ASSERT_EQ(st.spp_merged, 20u);
+  uint64_t ref_job;
+  cv_farm *ref = run(1, 0, &ref_job);
+  ASSERT_TRUE(memcmp(cv_farm_job_frame(f, job)->pixels, cv_farm_job_frame(ref, ref_job)->pixels,
+                     (size_t)W * H * sizeof(cv_pixel_moments)) == 0);
+  cv_farm_free(ref);
+  cv_farm_free(f);
+
+  /* Three failures, from two workers, one unit failing twice: the job
+   * fails. Worker 3's units come back for UNIT_CANCEL; a second job of the
+   * farm goes on. */
+  uint64_t other;
+  f = new_job(&job);
+  add_job(f, -1, &other); /* lower priority: served once the first has no units */
+  memset(&seen, 0, sizeof seen);
+  cv_farm_on_job_failed(f, on_job_failed, &seen);
+  cv_msg_unit_assign c[2];
+  ASSERT_EQ(cv_farm_next(f, 1, 0, &a, 1), 1u);
+  ASSERT_EQ(cv_farm_next(f, 2, 0, &b, 1), 1u);
+  ASSERT_EQ(cv_farm_next(f, 3, 0, c, 2), 2u);
+  ASSERT_TRUE(a.job_id == job && b.job_id == job && c[0].job_id == job && c[1].job_id == job);
+  ASSERT_OK(cv_farm_unit_failed(f, 1, a.unit_id, CV_EINVAL, "first", leased, 16, &count, NULL));
+  ASSERT_OK(cv_farm_unit_failed(f, 2, b.unit_id, CV_EINVAL, "second", leased, 16, &count, NULL));
+  ASSERT_EQ(count, 0u);
+  ASSERT_EQ(seen.calls, 0);
+  cv_msg_unit_assign again;
+  ASSERT_EQ(cv_farm_next(f, 2, 0, &again, 1), 1u);
+  ASSERT_EQ(again.unit_id, a.unit_id);
+  const char *why = "unit 5: camera looks along the scene's up; give it an \"up\"";
+  ASSERT_OK(cv_farm_unit_failed(f, 2, again.unit_id, CV_EINVAL, why, leased, 16, &count, NULL));
+  ASSERT_EQ(seen.calls, 1);
+  ASSERT_EQ(seen.job, job);
+  ASSERT_TRUE(strcmp(seen.message, why) == 0);
+  ASSERT_EQ(count, 2u);
+  for (size_t i = 0; i < 2; i++) {
+    ASSERT_EQ(leased[i].holder, 3u);
+    ASSERT_EQ(leased[i].job_id, job);
+    ASSERT_TRUE(leased[i].unit_id == c[0].unit_id || leased[i].unit_id == c[1].unit_id);
+  }
+  ASSERT_TRUE(leased[0].unit_id != leased[1].unit_id);
+  ASSERT_OK(cv_farm_job_status_get(f, job, &st));
+  ASSERT_EQ(st.failed, 1);
+  ASSERT_EQ(st.done, 0);
+  ASSERT_EQ(st.cancelled, 0);
+  ASSERT_EQ(st.unit_failures, 3u);
+  ASSERT_TRUE(strcmp(st.error, why) == 0);
+  /* Late results and reports are dropped; the callback is not called again. */
+  ASSERT_EQ(deliver(f, 3, &c[0]), 0);
+  ASSERT_EQ(cv_farm_unit_failed(f, 3, c[1].unit_id, CV_EIO, "late", leased, 16, &count, NULL),
+            CV_ENOTFOUND);
+  ASSERT_EQ(count, 0u);
+  ASSERT_EQ(seen.calls, 1);
+  ASSERT_OK(cv_farm_job_status_get(f, job, &st));
+  ASSERT_EQ(st.units_merged, 0u);
+  ASSERT_TRUE(strcmp(st.error, why) == 0);
+  /* It cannot be cancelled or extended; the other job's units come next. */
+  cv_error_clear(&err);
+  ASSERT_EQ(cv_farm_cancel_job(f, job, leased, 16, &count, &err), CV_EINVAL);
+  ASSERT_TRUE(strstr(err.message, "failed already") != NULL);
+  cv_error_clear(&err);
+  ASSERT_EQ(cv_farm_extend_job(f, job, 40, &err), CV_EINVAL);
+  ASSERT_TRUE(strstr(err.message, "failed") != NULL);
+  ASSERT_EQ(cv_farm_next(f, 4, 0, &a, 1), 1u);
+  ASSERT_EQ(a.job_id, other);
+  ASSERT_EQ(deliver(f, 4, &a), 1);
+  ASSERT_OK(cv_farm_job_status_get(f, other, &st));
+  ASSERT_EQ(st.failed, 0);
+  ASSERT_EQ(st.units_merged, 1u);
+  cv_farm_free(f);
+
+  /* Without a message the job's error names the code. */
+  f = new_job(&job);
+  for (int i = 0; i < CV_FARM_MAX_UNIT_FAILURES; i++) {
+    ASSERT_EQ(cv_farm_next(f, 1, 0, &a, 1), 1u);
+    ASSERT_OK(cv_farm_unit_failed(f, 1, a.unit_id, CV_EIO, "", leased, 16, &count, NULL));
+  }
+  ASSERT_OK(cv_farm_job_status_get(f, job, &st));
+  ASSERT_EQ(st.failed, 1);
+  ASSERT_TRUE(strcmp(st.error, cv_strerror(CV_EIO)) == 0);
+  ASSERT_EQ(cv_farm_next(f, 1, 0, &a, 1), 0u);
+  cv_farm_free(f);
 }
 
 static void test_refusals(void) {
@@ -227,6 +390,7 @@ int main(void) {
   scene = cv_test_load_scene("cornell-box", NULL);
   test_bit_identical();
   test_refusals();
+  test_unit_failures();
   cv_scene_free(scene);
   cv_test_remove_tree(dir);
   printf("test_farm_flow: all passed\n");

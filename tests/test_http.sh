@@ -318,4 +318,14 @@ head -c 8 "$work/cli.png" | od -An -c | grep -q 'P   N   G' || fail "the fetched
 # Without the token, an oversized upload is refused for the token (401), not
 # its size: nothing of a write without the token is read into memory.
 request POST /api/scenes 401 -H 'Content-Type: model/gltf-binary' --data-binary @"$glb" >/dev/null
+# A job its workers cannot render (a camera looking straight down the
+# scene's up, with no "up" given: refused by the worker once the scene is
+# loaded) ends failed with the worker's reason instead of bouncing forever.
+down='{"scene":"cornell-box","spp":8,"width":16,"height":16,"tile":16,"camera":{"position":[0,3,0],"target":[0,0,0]}}'
+fid=$(request POST /api/jobs 201 "${auth[@]}" --data "$down" | sed -n 's/^{"id":\([0-9]*\).*/\1/p')
+[ -n "$fid" ] || fail "the straight-down camera job was not taken"
+for _ in $(seq 400); do request GET /api/jobs/$fid 200 | grep -q '"state":"failed"' && break; sleep 0.05; done
+request GET /api/jobs/$fid 200 | grep -q '"state":"failed".*"error":"the workers cannot render it: .*up' ||
+  fail "the unrenderable job did not fail with the reason: $(cat "$work/body")"
+request GET /api/jobs/$fid/result.exr 409 >/dev/null
 echo "test_http: all passed"

@@ -1,9 +1,10 @@
 /* test_scheduler.c: the coordinator's scheduler (daemon/cv_scheduler.h):
  * how a pass is cut into units and that the cut does not depend on the
- * workers; leases, heartbeats, expiry and lost workers; first completion
- * accepted, later ones duplicates; passes; priority and round-robin;
- * cancel; stats; bad arguments; and a farm of 100 workers with failures
- * finishing 160k units, each exactly once. */
+ * workers; leases, heartbeats, expiry, lost workers and units handed back
+ * by their worker; first completion accepted, later ones duplicates;
+ * passes; priority and round-robin; cancel; stats; bad arguments; and a
+ * farm of 100 workers with failures finishing 160k units, each exactly
+ * once. */
 #include "cv_scheduler.h"
 #include "cv_test.h"
 
@@ -164,6 +165,50 @@ static void check_leases(void) {
   ASSERT_EQ(cv_scheduler_expire(s, 3500), 2);
   /* Worker id 0 is "none" and gets nothing. */
   ASSERT_EQ(cv_scheduler_next(s, 0, 3500, u, 1), 0);
+  cv_scheduler_free(s);
+}
+
+/* A unit its worker could not render goes back at once, to the next
+ * request, lowest id first; only its holder can hand it back. */
+static void check_release(void) {
+  cv_scheduler *s = new_scheduler();
+  add_small_job(s, 4, 0, 4);
+  cv_unit u[4];
+  ASSERT_EQ(cv_scheduler_next(s, 1, 0, u, 2), 2);
+  ASSERT_EQ(cv_scheduler_next(s, 2, 0, u + 2, 1), 1);
+  ASSERT_EQ(cv_scheduler_release(s, u[1].unit_id, 2), CV_ENOTFOUND); /* worker 1's */
+  ASSERT_EQ(cv_scheduler_release(s, u[1].unit_id, 0), CV_ENOTFOUND);
+  ASSERT_EQ(cv_scheduler_holder(s, u[1].unit_id), 1);
+  ASSERT_OK(cv_scheduler_release(s, u[1].unit_id, 1));
+  ASSERT_EQ(cv_scheduler_holder(s, u[1].unit_id), 0);
+  ASSERT_EQ(cv_scheduler_holder(s, u[0].unit_id), 1);                /* its other unit stays */
+  ASSERT_EQ(cv_scheduler_release(s, u[1].unit_id, 1), CV_ENOTFOUND); /* pending now */
+  cv_scheduler_job_stats st = stats_of(s, 4);
+  ASSERT_EQ(st.pending, 2);
+  ASSERT_EQ(st.leased, 2);
+  ASSERT_EQ(st.reassigned, 1);
+  /* Not to wait for a lease: the next request gets it, before the
+   * never-handed-out unit 4. */
+  cv_unit again;
+  ASSERT_EQ(cv_scheduler_next(s, 2, 0, &again, 1), 1);
+  ASSERT_EQ(again.unit_id, u[1].unit_id);
+  ASSERT_TRUE(same_unit(&again, &u[1]));
+  ASSERT_EQ(cv_scheduler_holder(s, u[1].unit_id), 2);
+  /* Its lease is the new holder's alone: nothing of worker 1's expires it
+   * early, and worker 1 losing the connection leaves it. */
+  ASSERT_EQ(cv_scheduler_worker_lost(s, 1), 1); /* u[0] */
+  ASSERT_EQ(cv_scheduler_holder(s, u[1].unit_id), 2);
+  ASSERT_EQ(cv_scheduler_release(s, u[2].unit_id, 2), CV_OK);
+  ASSERT_EQ(cv_scheduler_worker_lost(s, 2), 1); /* u[1] only */
+  /* Done, unknown and cancelled units are not released. */
+  ASSERT_EQ(cv_scheduler_next(s, 3, 0, u, 4), 4);
+  ASSERT_EQ(cv_scheduler_complete(s, u[0].unit_id, 3, NULL), CV_UNIT_ACCEPTED);
+  ASSERT_EQ(cv_scheduler_release(s, u[0].unit_id, 3), CV_ENOTFOUND);
+  ASSERT_EQ(cv_scheduler_release(s, 999999, 3), CV_ENOTFOUND);
+  ASSERT_EQ(cv_scheduler_cancel_job(s, 4, NULL, 0), 3);
+  ASSERT_EQ(cv_scheduler_release(s, u[1].unit_id, 3), CV_ENOTFOUND);
+  ASSERT_EQ(cv_scheduler_release(NULL, 1, 1), CV_ENOTFOUND);
+  ASSERT_EQ(cv_scheduler_expire(s, 10 * LEASE), 0); /* no lease left behind */
   cv_scheduler_free(s);
 }
 
@@ -552,6 +597,7 @@ static void check_scale(void) {
 int main(void) {
   check_decomposition();
   check_leases();
+  check_release();
   check_complete();
   check_passes();
   check_priority();

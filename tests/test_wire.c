@@ -107,6 +107,12 @@ static cv_wire_msg sample(uint32_t type) {
       m.u.error.code = CV_ELIMIT;
       snprintf(m.u.error.message, sizeof m.u.error.message, "tile too large");
       break;
+    case CV_MSG_UNIT_FAILED:
+      m.u.unit_failed.unit_id = 0x8000000000000077ull;
+      m.u.unit_failed.code = CV_EIO;
+      snprintf(m.u.unit_failed.message, sizeof m.u.unit_failed.message,
+               "unit 77: cannot load the scene: scene.glb: truncated buffer");
+      break;
     default:
       break;
   }
@@ -234,9 +240,15 @@ static void test_bad_frames(void) {
   copy[0] = 'X';
   expect_reader_error(copy, buf.len, CV_EPARSE, "magic");
 
-  memcpy(copy, buf.data, buf.len);
-  copy[4] = 2; /* version 2 */
-  expect_reader_error(copy, buf.len, CV_EUNSUPPORTED, "version 2");
+  /* Another version, older or newer: both named. */
+  char words[96];
+  for (int v = CV_WIRE_VERSION - 1; v <= CV_WIRE_VERSION + 1; v += 2) {
+    memcpy(copy, buf.data, buf.len);
+    copy[4] = (unsigned char)v;
+    snprintf(words, sizeof words, "protocol version %d, this build speaks version %d", v,
+             CV_WIRE_VERSION);
+    expect_reader_error(copy, buf.len, CV_EUNSUPPORTED, words);
+  }
 
   memcpy(copy, buf.data, buf.len);
   copy[6] = 99; /* type 99 */
@@ -389,6 +401,30 @@ static void test_bad_payloads(void) {
     free(p);
   }
 
+  /* A unit failure: a message over its limit, a NUL in it, a code that is
+   * not a failure. Fields: unit id (8), code (4), message (2 + n). */
+  p = payload_of(CV_MSG_UNIT_FAILED, &len);
+  p[12] = 256 & 0xFF;
+  p[13] = 256 >> 8;
+  expect_decode_error(CV_MSG_UNIT_FAILED, p, len, CV_ELIMIT, "message of 256 bytes");
+  free(p);
+  p = payload_of(CV_MSG_UNIT_FAILED, &len);
+  p[14 + 4] = 0;
+  expect_decode_error(CV_MSG_UNIT_FAILED, p, len, CV_EPARSE, "NUL");
+  put_u32(p + 8, 0);
+  p[14 + 4] = 'x';
+  expect_decode_error(CV_MSG_UNIT_FAILED, p, len, CV_EINVAL, "code 0");
+  put_u32(p + 8, 7);
+  expect_decode_error(CV_MSG_UNIT_FAILED, p, len, CV_EINVAL, "negative");
+  put_u32(p + 8, (uint32_t)CV_ENOTFOUND);
+  {
+    cv_wire_msg m;
+    ASSERT_OK(cv_wire_decode(CV_MSG_UNIT_FAILED, p, len, &m, NULL));
+    ASSERT_EQ(m.u.unit_failed.code, CV_ENOTFOUND);
+    ASSERT_EQ(m.u.unit_failed.unit_id, 0x8000000000000077ull);
+  }
+  free(p);
+
   /* A result tile of no pixels. */
   p = payload_of(CV_MSG_UNIT_RESULT, &len);
   put_u32(p + 8 + 8, 0); /* tile_w */
@@ -405,6 +441,18 @@ static void test_bad_payloads(void) {
     m = sample(CV_MSG_HEARTBEAT);
     m.u.heartbeat.count = CV_WIRE_MAX_HEARTBEAT_UNITS + 1;
     ASSERT_EQ(cv_wire_encode(&m, &buf, NULL), CV_ELIMIT);
+    m = sample(CV_MSG_UNIT_FAILED);
+    m.u.unit_failed.code = CV_OK;
+    cv_error_clear(&err);
+    ASSERT_EQ(cv_wire_encode(&m, &buf, &err), CV_EINVAL);
+    ASSERT_TRUE(strstr(err.message, "unit 9223372036854775927: code 0") != NULL);
+    m = sample(CV_MSG_UNIT_FAILED);
+    memset(m.u.unit_failed.message, 'a', CV_WIRE_TEXT_MAX + 1);
+    ASSERT_EQ(cv_wire_encode(&m, &buf, NULL), CV_ELIMIT);
+    m.u.unit_failed.message[CV_WIRE_TEXT_MAX] = '\0'; /* exactly the limit */
+    ASSERT_OK(cv_wire_encode(&m, &buf, NULL));
+    ASSERT_EQ(buf.len, CV_WIRE_HEADER_BYTES + cv_wire_payload_limit(CV_MSG_UNIT_FAILED));
+    buf.len = 0;
     m.type = 0;
     ASSERT_EQ(cv_wire_encode(&m, &buf, NULL), CV_EINVAL);
     ASSERT_EQ(buf.len, 0u);
@@ -423,7 +471,7 @@ static void test_crc(void) {
 
 static void test_limits(void) {
   static const uint32_t documented[CV_MSG_TYPE_MAX + 1] = {
-      0, 100, 32, 32, 48, 257, 2, 4456, 5767204, 8, 2052, 32, 1048628, 261, 0};
+      0, 100, 32, 32, 48, 257, 2, 4456, 5767204, 8, 2052, 32, 1048628, 261, 0, 269};
   for (uint32_t t = 1; t <= CV_MSG_TYPE_MAX; t++)
     ASSERT_EQ(cv_wire_payload_limit(t), documented[t]);
   ASSERT_EQ(cv_wire_payload_limit(0), 0u);

@@ -3,10 +3,13 @@
  * the handshake (both MACs), units on request, scene download by hash,
  * and every kind of bad input -- garbage, a frame over its limit, a
  * truncated frame, a frame out of turn, a wrong secret, a result that does
- * not match its unit, a worker that goes silent -- each answered with a
- * clear ERROR or REFUSED and a closed connection, while a good worker on
- * the same server goes on being served (asserted after every case). */
+ * not match its unit, a worker that goes silent, a truncated UNIT_FAILED --
+ * each answered with a clear ERROR or REFUSED and a closed connection,
+ * while a good worker on the same server goes on being served (asserted
+ * after every case). UNIT_FAILED keeps the session and re-queues the unit;
+ * three fail the job and cancel its units on their holders. */
 #include "cv_auth.h"
+#include "cv_crc32c.h"
 #include "cv_farm.h"
 #include "cv_scheduler.h"
 #include "cv_test.h"
@@ -136,7 +139,8 @@ static uint32_t handshake(int fd, const cv_auth_key *k, cv_wire_reader *r, cv_wi
 static int good_fd;
 static cv_wire_reader good_reader;
 
-static void good_worker_still_served(void) {
+/* Returns the unit it got, which it holds (heartbeated). */
+static uint64_t good_worker_still_served(void) {
   static cv_wire_msg m;
   memset(&m, 0, sizeof m);
   m.type = CV_MSG_UNIT_REQUEST;
@@ -150,6 +154,7 @@ static void good_worker_still_served(void) {
   hb.u.heartbeat.count = 1;
   hb.u.heartbeat.unit_ids[0] = m.u.assign.unit_id;
   send_msg(good_fd, &hb);
+  return m.u.assign.unit_id;
 }
 
 /* Expects an ERROR (or REFUSED) whose text holds words, then a close. */
@@ -198,7 +203,8 @@ static void test_bad_inputs(void) {
 
   /* A header announcing a payload over its type's limit. */
   fd = dial();
-  unsigned char huge[16] = {'C', 'V', 'R', 'G', 1, 0, CV_MSG_HELLO, 0, 0xFF, 0xFF, 0, 0};
+  unsigned char huge[16] = {'C',  'V',  'R', 'G', CV_WIRE_VERSION, 0, CV_MSG_HELLO, 0,
+                            0xFF, 0xFF, 0,   0};
   send_raw(fd, huge, sizeof huge);
   expect_error(fd, &r, CV_MSG_ERROR, "over its limit");
 
@@ -283,6 +289,141 @@ static void test_bad_inputs(void) {
   cv_wire_reader_free(&r);
 }
 
+static void request_one(int fd) {
+  static cv_wire_msg m;
+  memset(&m, 0, sizeof m);
+  m.type = CV_MSG_UNIT_REQUEST;
+  m.u.request_slots = 1;
+  send_msg(fd, &m);
+}
+
+static void send_unit_failed(int fd, uint64_t unit_id, const char *message) {
+  static cv_wire_msg m;
+  memset(&m, 0, sizeof m);
+  m.type = CV_MSG_UNIT_FAILED;
+  m.u.unit_failed.unit_id = unit_id;
+  m.u.unit_failed.code = CV_EIO;
+  snprintf(m.u.unit_failed.message, sizeof m.u.unit_failed.message, "%s", message);
+  send_msg(fd, &m);
+}
+
+static cv_farm_job_status status_of(uint64_t job) {
+  cv_farm_job_status st;
+  ASSERT_OK(cv_farm_job_status_get(farm, job, &st));
+  return st;
+}
+
+/* UNIT_FAILED over TCP: the session goes on and the unit goes to the next
+ * request; a report for a unit the worker does not hold is ignored; a
+ * truncated one is a protocol error naming the message and the field. */
+static void test_unit_failed(uint64_t job) {
+  cv_wire_reader r = {0};
+  static cv_wire_msg m;
+  int fd = dial();
+  ASSERT_EQ(handshake(fd, &secret, &r, &m), (uint32_t)CV_MSG_WELCOME);
+  uint32_t failures = status_of(job).unit_failures;
+  request_one(fd);
+  ASSERT_EQ(recv_msg(fd, &r, &m), (uint32_t)CV_MSG_UNIT_ASSIGN);
+  uint64_t unit = m.u.assign.unit_id;
+  send_unit_failed(fd, unit, "cannot load the scene: scene.glb: truncated");
+  ASSERT_EQ(status_of(job).unit_failures, failures + 1);
+  ASSERT_EQ(status_of(job).failed, 0);
+  request_one(fd);
+  ASSERT_EQ(recv_msg(fd, &r, &m), (uint32_t)CV_MSG_UNIT_ASSIGN);
+  ASSERT_EQ(m.u.assign.unit_id, unit);
+
+  /* The good worker's unit, and one never handed out: not this worker's. */
+  uint64_t theirs = good_worker_still_served();
+  send_unit_failed(fd, theirs, "not mine");
+  send_unit_failed(fd, 999999999, "no such unit");
+  ASSERT_EQ(status_of(job).unit_failures, failures + 1);
+  request_one(fd); /* still in session */
+  ASSERT_EQ(recv_msg(fd, &r, &m), (uint32_t)CV_MSG_UNIT_ASSIGN);
+  ASSERT_TRUE(m.u.assign.unit_id != theirs && m.u.assign.unit_id != unit);
+  good_worker_still_served();
+
+  /* A frame whose payload stops inside the message (the CRC is right). */
+  memset(&m, 0, sizeof m);
+  m.type = CV_MSG_UNIT_FAILED;
+  m.u.unit_failed.unit_id = unit;
+  m.u.unit_failed.code = CV_EIO;
+  snprintf(m.u.unit_failed.message, sizeof m.u.unit_failed.message, "cut short");
+  cv_wire_buf b = {0};
+  ASSERT_OK(cv_wire_encode(&m, &b, NULL));
+  b.len -= 4;
+  uint32_t length = (uint32_t)(b.len - CV_WIRE_HEADER_BYTES);
+  for (int i = 0; i < 4; i++) b.data[8 + i] = (unsigned char)(length >> (8 * i));
+  uint32_t crc = cv_crc32c(0, b.data, 12);
+  crc = cv_crc32c(crc, b.data + CV_WIRE_HEADER_BYTES, length);
+  for (int i = 0; i < 4; i++) b.data[12 + i] = (unsigned char)(crc >> (8 * i));
+  send_raw(fd, b.data, b.len);
+  cv_wire_buf_free(&b);
+  expect_error(fd, &r, CV_MSG_ERROR, "bad UNIT_FAILED: payload of 19 bytes ends inside the field");
+  ASSERT_EQ(status_of(job).unit_failures, failures + 1);
+  cv_wire_reader_free(&r);
+}
+
+static int failed_calls;
+static uint64_t failed_job;
+static char failed_message[CV_WIRE_TEXT_MAX + 1];
+
+static void on_job_failed(void *user, uint64_t job, const char *message) {
+  (void)user;
+  failed_calls++;
+  failed_job = job;
+  snprintf(failed_message, sizeof failed_message, "%s", message);
+}
+
+/* A job every unit of which fails: the third failure fails it, and the
+ * good worker, holding one of its units, is told to drop it. */
+static void test_job_fails(const cv_farm_job_spec *spec) {
+  uint64_t job;
+  ASSERT_OK(cv_farm_add_job(farm, spec, &job, NULL));
+  cv_farm_on_job_failed(farm, on_job_failed, NULL);
+  uint64_t held = good_worker_still_served();
+  cv_wire_reader r = {0};
+  static cv_wire_msg m;
+  int fd = dial();
+  ASSERT_EQ(handshake(fd, &secret, &r, &m), (uint32_t)CV_MSG_WELCOME);
+  uint64_t first = 0;
+  char why[64];
+  for (int i = 0; i < CV_FARM_MAX_UNIT_FAILURES; i++) {
+    request_one(fd);
+    ASSERT_EQ(recv_msg(fd, &r, &m), (uint32_t)CV_MSG_UNIT_ASSIGN);
+    ASSERT_EQ(m.u.assign.job_id, job);
+    if (i == 0) first = m.u.assign.unit_id;
+    ASSERT_EQ(m.u.assign.unit_id, first); /* straight back to the next request */
+    ASSERT_EQ(failed_calls, 0);
+    snprintf(why, sizeof why, "unit %llu: render failed (%d)", (unsigned long long)first, i);
+    static cv_wire_msg hb; /* the good worker keeps its unit meanwhile */
+    memset(&hb, 0, sizeof hb);
+    hb.type = CV_MSG_HEARTBEAT;
+    hb.u.heartbeat.count = 1;
+    hb.u.heartbeat.unit_ids[0] = held;
+    send_msg(good_fd, &hb);
+    send_unit_failed(fd, first, why);
+  }
+  ASSERT_EQ(failed_calls, 1);
+  ASSERT_EQ(failed_job, job);
+  ASSERT_TRUE(strcmp(failed_message, why) == 0);
+  cv_farm_job_status st = status_of(job);
+  ASSERT_EQ(st.failed, 1);
+  ASSERT_TRUE(strcmp(st.error, why) == 0);
+  ASSERT_EQ(recv_msg(good_fd, &good_reader, &m), (uint32_t)CV_MSG_UNIT_CANCEL);
+  ASSERT_EQ(m.u.cancel_unit_id, held);
+  /* A late report is ignored and the session goes on. */
+  send_unit_failed(fd, first, "late");
+  ASSERT_EQ(failed_calls, 1);
+  memset(&m, 0, sizeof m);
+  m.type = CV_MSG_SCENE_REQUEST;
+  memcpy(m.u.scene_request_hash, scene_hash, CV_WIRE_HASH_BYTES);
+  send_msg(fd, &m);
+  ASSERT_EQ(recv_msg(fd, &r, &m), (uint32_t)CV_MSG_SCENE_CHUNK);
+  close(fd);
+  pump(5);
+  cv_wire_reader_free(&r);
+}
+
 int main(void) {
   ASSERT_OK(cv_auth_init(NULL));
   char dir[256];
@@ -315,6 +456,7 @@ int main(void) {
 
   test_session();
   test_bad_inputs();
+  test_unit_failed(job);
 
   /* Cancelling the job tells the worker holding its units to drop them. */
   static cv_wire_msg m;
@@ -353,6 +495,7 @@ int main(void) {
     ASSERT_TRUE(held >= 1);
     ASSERT_EQ(cancels, held);
   }
+  test_job_fails(&spec);
   cv_worker_server_say_bye(server);
   ASSERT_EQ(recv_msg(good_fd, &good_reader, &m), (uint32_t)CV_MSG_BYE);
   close(good_fd);

@@ -296,7 +296,7 @@ static void render_unit(renderer *r) {
   char text[CV_ERROR_MESSAGE_MAX + 300];
   if (rc == CV__SCENE_CAMERA_FAILED) {
     r->rc = CV_EINVAL;
-    /* Cut to the wire's limit for an ERROR message. */
+    /* Cut to the wire's limit for a UNIT_FAILED message. */
     snprintf(r->message, sizeof r->message, "unit %llu: %.230s", (unsigned long long)a->unit_id,
              err.message);
     return;
@@ -453,12 +453,28 @@ static int protocol_error(session *s, int code, const char *message) {
   return SESSION_ERROR;
 }
 
-/* A unit the worker cannot render (its options, its entry, its scene): the
- * coordinator is told which and why (the message names the unit), and the
- * session goes on. */
-static void unit_failed(session *s, int code, const char *message) {
+/* A unit the worker cannot render (its options, its entry, its scene, its
+ * camera, the render): the coordinator is told which and why with
+ * UNIT_FAILED, hands it to another worker and fails the job when this keeps
+ * happening; the session goes on. The caller frees the unit's slot. */
+static int unit_failed(session *s, uint64_t unit_id, int code, const char *message) {
   cv__log("%s", message);
-  cv__link_send_error(s->link, code, message);
+  static cv_wire_msg m; /* main thread only */
+  memset(&m, 0, sizeof m);
+  m.type = CV_MSG_UNIT_FAILED;
+  m.u.unit_failed.unit_id = unit_id;
+  /* The wire takes only failure codes (< 0); a positive internal outcome
+   * that got here is the worker's own fault. */
+  m.u.unit_failed.code = code < 0 ? code : CV_EINTERNAL;
+  size_t n = strlen(message);
+  if (n > CV_WIRE_TEXT_MAX) {
+    n = CV_WIRE_TEXT_MAX;
+    /* Cut before a UTF-8 continuation byte, not inside a character. */
+    while (n > 0 && ((unsigned char)message[n] & 0xC0) == 0x80) n--;
+  }
+  memcpy(m.u.unit_failed.message, message, n);
+  m.u.unit_failed.message[n] = '\0';
+  return send_msg(s, &m);
 }
 
 /* Starts the next download and the next render, whichever can start. */
@@ -528,8 +544,8 @@ static int on_assign(session *s, const cv_msg_unit_assign *a) {
   if (!rc) rc = cv__unit_options_parse(a->scene_options, &options, &err);
   if (rc) {
     snprintf(text, sizeof text, "unit %llu: %s", (unsigned long long)a->unit_id, err.message);
-    unit_failed(s, rc, text);
-    return request_units(s, 1);
+    rc = unit_failed(s, a->unit_id, rc, text);
+    return rc ? rc : request_units(s, 1);
   }
   unit *u = malloc(sizeof *u);
   if (!u) return protocol_error(s, CV_ENOMEM, "out of memory for a unit");
@@ -595,7 +611,7 @@ static int on_render_done(session *s) {
   if (i < 0 || s->units[i]->cancelled) {
     cv__log("unit %llu dropped (cancelled)", (unsigned long long)a->unit_id);
   } else if (r->rc) {
-    unit_failed(s, r->rc, r->message);
+    rc = unit_failed(s, a->unit_id, r->rc, r->message);
   } else {
     cv_wire_msg *m = calloc(1, sizeof *m);
     if (!m) return protocol_error(s, CV_ENOMEM, "out of memory for a result");
