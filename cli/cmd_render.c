@@ -6,6 +6,7 @@
 #include "args.h"
 #include "commands.h"
 #include "cv_image.h"
+#include "cv_outputs.h"
 #include "cv_pass_loop.h"
 #include "cv_render.h"
 #include "progress.h"
@@ -297,30 +298,6 @@ static int apply_camera_flags(cv_scene *scene, const render_args *a) {
   return 0;
 }
 
-/* The EXR's own attributes beside the estimate's. */
-static int render_attributes(const render_args *a, const cv_pass_loop *loop, const cv_moments *m,
-                             const char *scene_name, cv_image *attrs) {
-  char value[256];
-  const cv_pass_record *h;
-  size_t n = cv_pass_loop_history(loop, &h);
-  int rc = cv_image_init(attrs, 1, 1);
-  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:scene", scene_name);
-  snprintf(value, sizeof value, "%u", n ? h[n - 1].spp : 0);
-  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:spp", value);
-  snprintf(value, sizeof value, "%" PRIu64, a->settings.seed);
-  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:seed", value);
-  snprintf(value, sizeof value, "%d", a->settings.max_depth);
-  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:max_depth", value);
-  snprintf(value, sizeof value, "%" PRIu64, cv_moments_rejected(m));
-  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:rejected_samples", value);
-  cv_goal_format(cv_pass_loop_goal(loop), value, sizeof value);
-  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:goal", value);
-  if (rc == CV_OK)
-    rc = cv_image_set_attribute(attrs, "converge:stop_reason",
-                                cv_stop_reason_name(cv_pass_loop_stop_reason(loop)));
-  return rc;
-}
-
 /* One line per pass: samples, time, the estimate and what is left. */
 static void print_pass(const cv_pass_loop *loop) {
   const cv_pass_record *h;
@@ -421,7 +398,8 @@ int cv_cmd_render(int argc, char **argv) {
   }
   cv_image attrs;
   memset(&attrs, 0, sizeof attrs);
-  if (rc == CV_OK && render_attributes(&a, loop, &m, scene_name, &attrs)) {
+  if (rc == CV_OK && cv_outputs_render_attributes(&attrs, scene_name, a.settings.seed,
+                                                  a.settings.max_depth, &m, loop)) {
     fprintf(stderr, "converge render: too many or too long attributes\n");
     rc = 1;
   }

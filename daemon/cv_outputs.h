@@ -11,6 +11,7 @@
 #include "cv_error.h"
 #include "cv_film.h"
 #include "cv_image.h"
+#include "cv_pass_loop.h"
 
 #include <jansson.h>
 
@@ -18,6 +19,12 @@
  * (borrowed, may be NULL) plus the estimate's. */
 int cv_outputs_write_exr(const char *path, const cv_film *film, const cv_analysis *analysis,
                          const cv_image *extra, cv_error *err);
+
+/* The attributes every render's EXR carries beside the estimate's: scene,
+ * spp, seed, max_depth, rejected samples (of m), goal and stop reason (of
+ * loop). attrs is new (a 1x1 image holding only attributes). */
+int cv_outputs_render_attributes(cv_image *attrs, const char *scene, uint64_t seed, int max_depth,
+                                 const cv_moments *m, const cv_pass_loop *loop);
 
 /* The report (taken: its reference is dropped whatever happens). */
 int cv_outputs_write_report(const char *path, json_t *report, cv_error *err);

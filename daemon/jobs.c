@@ -10,6 +10,7 @@
 #include "cv_jobs.h"
 
 #include "cv_files.h"
+#include "daemon_log.h"
 #include "cv_merge.h"
 #include "cv_outputs.h"
 #include "cv_pass_loop.h"
@@ -105,16 +106,6 @@ static int64_t wall_ms(void) {
   return (int64_t)ts.tv_sec * 1000 + ts.tv_nsec / 1000000;
 }
 
-static void log_line(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
-static void log_line(const char *fmt, ...) {
-  va_list ap;
-  va_start(ap, fmt);
-  fprintf(stderr, "converged: ");
-  vfprintf(stderr, fmt, ap);
-  fputc('\n', stderr);
-  va_end(ap);
-}
-
 static job *find_job(const cv_jobs *js, uint64_t id) {
   for (size_t i = 0; i < js->num_jobs; i++)
     if (js->jobs[i]->id == id) return js->jobs[i];
@@ -150,8 +141,8 @@ static void store_job_logged(cv_jobs *js, const job *j) {
   cv_error err = {0};
   char buf[CV_ERROR_MESSAGE_MAX + 300];
   if (store_job(js, j, &err))
-    log_line("job %" PRIu64 ": cannot update the store: %s", j->id,
-             cv_error_format(&err, buf, sizeof buf));
+    cv__daemon_log("job %" PRIu64 ": cannot update the store: %s", j->id,
+                   cv_error_format(&err, buf, sizeof buf));
 }
 
 static void flush_units(cv_jobs *js, uint64_t now_ms) {
@@ -160,8 +151,8 @@ static void flush_units(cv_jobs *js, uint64_t now_ms) {
   cv_error err = {0};
   char buf[CV_ERROR_MESSAGE_MAX + 300];
   if (cv_store_units_put(js->cfg.store, js->units, js->num_units, &err))
-    log_line("cannot record %zu units in the store: %s", js->num_units,
-             cv_error_format(&err, buf, sizeof buf));
+    cv__daemon_log("cannot record %zu units in the store: %s", js->num_units,
+                   cv_error_format(&err, buf, sizeof buf));
   else
     js->units_recorded += js->num_units;
   js->num_units = 0;
@@ -171,7 +162,7 @@ static void fail_job(cv_jobs *js, job *j, const char *why) {
   j->state = JOB_FAILED;
   j->finished_ms = wall_ms();
   snprintf(j->error, sizeof j->error, "%s", why);
-  log_line("job %" PRIu64 " failed: %s", j->id, why);
+  cv__daemon_log("job %" PRIu64 " failed: %s", j->id, why);
   store_job_logged(js, j);
 }
 
@@ -184,36 +175,21 @@ static void write_checkpoint(const job *j, const cv_merge *m, uint32_t pass, uin
   char buf[CV_ERROR_MESSAGE_MAX + 300];
   job_path(j, "frame.ckpt", path, sizeof path);
   if (cv_merge_checkpoint_write(m, path, &err))
-    log_line("job %" PRIu64 " pass %u: checkpoint failed (a restart redoes it): %s", j->id, pass,
-             cv_error_format(&err, buf, sizeof buf));
+    cv__daemon_log("job %" PRIu64 " pass %u: checkpoint failed (a restart redoes it): %s", j->id,
+                   pass, cv_error_format(&err, buf, sizeof buf));
   else
-    log_line("job %" PRIu64 " pass %u (%u spp) checkpointed", j->id, pass, spp);
+    cv__daemon_log("job %" PRIu64 " pass %u (%u spp) checkpointed", j->id, pass, spp);
 }
 
 /* ---- the analysis thread ---- */
 
 /* The EXR attributes of a job's result beside the estimate's. */
 static int result_attributes(const job *j, const cv_pass_loop *loop, cv_image *attrs) {
-  char value[256];
-  const cv_pass_record *h;
-  size_t n = cv_pass_loop_history(loop, &h);
-  int rc = cv_image_init(attrs, 1, 1);
-  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:scene", j->spec.scene);
+  char value[32];
+  int rc = cv_outputs_render_attributes(attrs, j->spec.scene, j->spec.farm.seed,
+                                        j->spec.farm.max_depth, j->frame, loop);
   snprintf(value, sizeof value, "%" PRIu64, j->id);
   if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:job", value);
-  snprintf(value, sizeof value, "%u", n ? h[n - 1].spp : 0);
-  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:spp", value);
-  snprintf(value, sizeof value, "%" PRIu64, j->spec.farm.seed);
-  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:seed", value);
-  snprintf(value, sizeof value, "%u", j->spec.farm.max_depth);
-  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:max_depth", value);
-  snprintf(value, sizeof value, "%" PRIu64, cv_moments_rejected(j->frame));
-  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:rejected_samples", value);
-  cv_goal_format(cv_pass_loop_goal(loop), value, sizeof value);
-  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:goal", value);
-  if (rc == CV_OK)
-    rc = cv_image_set_attribute(attrs, "converge:stop_reason",
-                                cv_stop_reason_name(cv_pass_loop_stop_reason(loop)));
   return rc;
 }
 
@@ -368,7 +344,8 @@ void cv_jobs_worker_event(cv_jobs *js, const cv_worker_info *w, int connected) {
     }
     int64_t row = 0;
     if (cv_store_worker_connected(js->cfg.store, w->name, w->peer, w->cores, wall_ms(), &row, &err))
-      log_line("cannot record worker %s: %s", w->name, cv_error_format(&err, buf, sizeof buf));
+      cv__daemon_log("cannot record worker %s: %s", w->name,
+                     cv_error_format(&err, buf, sizeof buf));
     js->workers[js->num_workers++] = (worker_row){w->worker_id, row, 0};
     return;
   }
@@ -376,8 +353,8 @@ void cv_jobs_worker_event(cv_jobs *js, const cv_worker_info *w, int connected) {
     if (js->workers[i].session != w->worker_id) continue;
     if (js->workers[i].row && cv_store_worker_disconnected(js->cfg.store, js->workers[i].row,
                                                            wall_ms(), js->workers[i].units, &err))
-      log_line("cannot record worker %s leaving: %s", w->name,
-               cv_error_format(&err, buf, sizeof buf));
+      cv__daemon_log("cannot record worker %s leaving: %s", w->name,
+                     cv_error_format(&err, buf, sizeof buf));
     js->workers[i] = js->workers[--js->num_workers];
     return;
   }
@@ -581,8 +558,8 @@ int cv_jobs_submit(cv_jobs *js, const cv_job_spec *in, uint64_t *id, cv_error *e
   store_job_logged(js, j);
   char goal[256];
   cv_goal_format(&spec.goal, goal, sizeof goal);
-  log_line("job %" PRIu64 ": %s %ux%u, %s", j->id, spec.scene, spec.farm.width, spec.farm.height,
-           goal);
+  cv__daemon_log("job %" PRIu64 ": %s %ux%u, %s", j->id, spec.scene, spec.farm.width,
+                 spec.farm.height, goal);
   *id = j->id;
   return CV_OK;
 }
@@ -654,8 +631,8 @@ static int register_stored_scene(void *user, const cv_store_scene *s) {
   cv_error err = {0};
   char buf[CV_ERROR_MESSAGE_MAX + 300];
   if (cv_farm_add_scene(js->cfg.farm, s->path, s->entry, hash, &err))
-    log_line("stored scene %s is unusable: %s", s->hash_hex,
-             cv_error_format(&err, buf, sizeof buf));
+    cv__daemon_log("stored scene %s is unusable: %s", s->hash_hex,
+                   cv_error_format(&err, buf, sizeof buf));
   return 0;
 }
 
@@ -677,8 +654,8 @@ static int resume_one(cv_jobs *js, const stored_job *sj, cv_error *err) {
   char buf[CV_ERROR_MESSAGE_MAX + 300];
   int crc = cv_merge_checkpoint_read(path, &frame, &cerr);
   if (crc && crc != CV_ENOTFOUND)
-    log_line("job %" PRIu64 ": starting over, the checkpoint is unusable: %s", j->id,
-             cv_error_format(&cerr, buf, sizeof buf));
+    cv__daemon_log("job %" PRIu64 ": starting over, the checkpoint is unusable: %s", j->id,
+                   cv_error_format(&cerr, buf, sizeof buf));
   uint32_t at = frame ? cv_merge_frame_samples(frame) : 0;
   stored_passes passes = {0};
   rc = cv_store_passes_each(js->cfg.store, j->id, collect_pass, &passes, err);
@@ -724,10 +701,10 @@ static int resume_one(cv_jobs *js, const stored_job *sj, cv_error *err) {
   j->spp_merged = j->resumed_spp = at;
   j->run_started = j->pass_started = cv__monotonic_seconds();
   j->state = at ? JOB_RUNNING : JOB_QUEUED;
-  log_line("job %" PRIu64
-           ": resumed from its checkpoint at %u spp (%zu passes analysed), "
-           "rendering to %u",
-           j->id, at, keep, j->planned_end);
+  cv__daemon_log("job %" PRIu64
+                 ": resumed from its checkpoint at %u spp (%zu passes analysed), "
+                 "rendering to %u",
+                 j->id, at, keep, j->planned_end);
   if (at >= j->planned_end) queue_analysis(js, j, cv_farm_job_frame(js->cfg.farm, j->id));
   store_job_logged(js, j);
   return CV_OK;
@@ -795,7 +772,7 @@ int cv_jobs_resume(cv_jobs *js, size_t *resumed, cv_error *err) {
                         .error = cv_error_format(&jerr, buf, sizeof buf),
                         .created_ms = list.items[i].created_ms,
                         .finished_ms = wall_ms()};
-    log_line("job %" PRIu64 " cannot resume: %s", row.id, row.error);
+    cv__daemon_log("job %" PRIu64 " cannot resume: %s", row.id, row.error);
     rc = cv_store_job_update(js->cfg.store, &row, err);
     snprintf(list.items[i].state, sizeof list.items[i].state, "failed");
     free(list.items[i].error);
@@ -865,12 +842,13 @@ static void apply_analysis(cv_jobs *js, job *j) {
   /* The pass and the decision together: a restart sees both or neither. */
   pass_row row = {js, j, (uint32_t)n, &h[n - 1]};
   if (cv_store_transaction(js->cfg.store, store_pass_and_job, &row, &err))
-    log_line("job %" PRIu64 ": cannot store pass %zu: %s", j->id, n,
-             cv_error_format(&err, buf, sizeof buf));
+    cv__daemon_log("job %" PRIu64 ": cannot store pass %zu: %s", j->id, n,
+                   cv_error_format(&err, buf, sizeof buf));
   const cv_pass_record *r = &h[n - 1];
-  log_line("job %" PRIu64 " pass %zu: %u spp, relMSE %.3e +- %.1e, goal value %.3e +- %.1e: %s",
-           j->id, n, r->spp, r->relmse, r->relmse_se, r->goal_value, r->goal_se,
-           j->more ? "rendering on" : cv_stop_reason_name(j->stop));
+  cv__daemon_log("job %" PRIu64
+                 " pass %zu: %u spp, relMSE %.3e +- %.1e, goal value %.3e +- %.1e: %s",
+                 j->id, n, r->spp, r->relmse, r->relmse_se, r->goal_value, r->goal_se,
+                 j->more ? "rendering on" : cv_stop_reason_name(j->stop));
 }
 
 void cv_jobs_poll(cv_jobs *js, uint64_t now_ms) {

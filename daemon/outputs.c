@@ -3,6 +3,7 @@
 
 #include "cv_files.h"
 
+#include <inttypes.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -40,6 +41,29 @@ int cv_outputs_write_exr(const char *path, const cv_film *film, const cv_analysi
   else
     rc = cv_exr_write(path, &img, err);
   cv_image_free(&img);
+  return rc;
+}
+
+int cv_outputs_render_attributes(cv_image *attrs, const char *scene, uint64_t seed, int max_depth,
+                                 const cv_moments *m, const cv_pass_loop *loop) {
+  char value[256];
+  const cv_pass_record *h;
+  size_t n = cv_pass_loop_history(loop, &h);
+  int rc = cv_image_init(attrs, 1, 1);
+  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:scene", scene);
+  snprintf(value, sizeof value, "%u", n ? h[n - 1].spp : 0);
+  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:spp", value);
+  snprintf(value, sizeof value, "%" PRIu64, seed);
+  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:seed", value);
+  snprintf(value, sizeof value, "%d", max_depth);
+  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:max_depth", value);
+  snprintf(value, sizeof value, "%" PRIu64, cv_moments_rejected(m));
+  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:rejected_samples", value);
+  cv_goal_format(cv_pass_loop_goal(loop), value, sizeof value);
+  if (rc == CV_OK) rc = cv_image_set_attribute(attrs, "converge:goal", value);
+  if (rc == CV_OK)
+    rc = cv_image_set_attribute(attrs, "converge:stop_reason",
+                                cv_stop_reason_name(cv_pass_loop_stop_reason(loop)));
   return rc;
 }
 

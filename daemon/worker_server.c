@@ -7,6 +7,8 @@
  * worker never holds a whole scene in memory. */
 #include "cv_worker_server.h"
 
+#include "daemon_log.h"
+
 #include <arpa/inet.h>
 #include <errno.h>
 #include <fcntl.h>
@@ -83,16 +85,6 @@ static void worker_event(cv_worker_server *s, const conn *c, int connected, uint
 }
 
 static uint64_t now_ms(void) { return (uint64_t)(cv__monotonic_seconds() * 1000.0); }
-
-static void log_line(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
-static void log_line(const char *fmt, ...) {
-  va_list ap;
-  va_start(ap, fmt);
-  fprintf(stderr, "converged: ");
-  vfprintf(stderr, fmt, ap);
-  fputc('\n', stderr);
-  va_end(ap);
-}
 
 /* ---- setup ---- */
 
@@ -198,7 +190,7 @@ static void send_msg(conn *c, const cv_wire_msg *m) {
   cv_error err = {0};
   if (c->state == CLOSING) return;
   if (cv_wire_encode(m, &c->out, &err)) {
-    log_line("%s: cannot encode %s: %s", c->peer, cv_wire_type_name(m->type), err.message);
+    cv__daemon_log("%s: cannot encode %s: %s", c->peer, cv_wire_type_name(m->type), err.message);
     c->state = CLOSING;
   }
 }
@@ -287,12 +279,12 @@ static void unit_failed(cv_worker_server *s, conn *c, const cv_msg_unit_failed *
   cv_error err = {0};
   if (cv_farm_unit_failed(s->farm, c->worker_id, uf->unit_id, uf->code, uf->message, leased,
                           sizeof leased / sizeof leased[0], &count, &err)) {
-    log_line("worker %llu (%s): UNIT_FAILED ignored: %s", (unsigned long long)c->worker_id, c->name,
-             err.message);
+    cv__daemon_log("worker %llu (%s): UNIT_FAILED ignored: %s", (unsigned long long)c->worker_id,
+                   c->name, err.message);
     return;
   }
-  log_line("worker %llu (%s): unit %llu failed (%s): %s", (unsigned long long)c->worker_id, c->name,
-           (unsigned long long)uf->unit_id, cv_strerror(uf->code), uf->message);
+  cv__daemon_log("worker %llu (%s): unit %llu failed (%s): %s", (unsigned long long)c->worker_id,
+                 c->name, (unsigned long long)uf->unit_id, cv_strerror(uf->code), uf->message);
   if (count)
     cv_worker_server_cancel_units(
         s, leased,
@@ -320,7 +312,7 @@ static void handle(cv_worker_server *s, conn *c, const cv_wire_msg *m, uint64_t 
       unsigned char expect[CV_AUTH_MAC_BYTES];
       cv_auth_worker_mac(s->cfg.secret, c->server_nonce, c->client_nonce, expect);
       if (!cv_auth_mac_equal(expect, m->u.auth_mac)) {
-        log_line("worker %s (%s) refused: wrong secret", c->peer, c->name);
+        cv__daemon_log("worker %s (%s) refused: wrong secret", c->peer, c->name);
         fail_conn(c, CV_EINVAL, "wrong secret");
         return;
       }
@@ -334,8 +326,8 @@ static void handle(cv_worker_server *s, conn *c, const cv_wire_msg *m, uint64_t 
       send_msg(c, &out);
       c->state = READY;
       c->welcomed_ms = now;
-      log_line("worker %llu connected: %s (%s), %u cores", (unsigned long long)c->worker_id,
-               c->name, c->peer, c->cores);
+      cv__daemon_log("worker %llu connected: %s (%s), %u cores", (unsigned long long)c->worker_id,
+                     c->name, c->peer, c->cores);
       worker_event(s, c, 1, now);
       return;
     }
@@ -355,8 +347,8 @@ static void handle(cv_worker_server *s, conn *c, const cv_wire_msg *m, uint64_t 
           int merged;
           uint64_t other = 0;
           if (cv_farm_result(s->farm, c->worker_id, &m->u.result, &merged, &other, &err)) {
-            log_line("worker %llu (%s): bad result: %s", (unsigned long long)c->worker_id, c->name,
-                     err.message);
+            cv__daemon_log("worker %llu (%s): bad result: %s", (unsigned long long)c->worker_id,
+                           c->name, err.message);
             fail_conn(c, err.code ? err.code : CV_EPARSE, err.message);
           } else if (other) {
             /* The unit had been handed out again: its new holder can stop. */
@@ -396,8 +388,8 @@ static void handle(cv_worker_server *s, conn *c, const cv_wire_msg *m, uint64_t 
           c->state = CLOSING;
           return;
         case CV_MSG_ERROR:
-          log_line("worker %llu (%s) reports: %s", (unsigned long long)c->worker_id, c->name,
-                   m->u.error.message);
+          cv__daemon_log("worker %llu (%s) reports: %s", (unsigned long long)c->worker_id, c->name,
+                         m->u.error.message);
           c->state = CLOSING;
           return;
         default:
@@ -409,7 +401,7 @@ static void handle(cv_worker_server *s, conn *c, const cv_wire_msg *m, uint64_t 
   }
   snprintf(text, sizeof text, "unexpected %s frame %s", cv_wire_type_name(m->type),
            c->state == READY ? "in a session" : "during the handshake");
-  log_line("%s (%s): %s", c->peer, c->name[0] ? c->name : "?", text);
+  cv__daemon_log("%s (%s): %s", c->peer, c->name[0] ? c->name : "?", text);
   fail_conn(c, CV_EPARSE, text);
 }
 
@@ -431,7 +423,7 @@ static void on_readable(cv_worker_server *s, conn *c, uint64_t now) {
     int rc = cv_wire_reader_push(&c->reader, buf + at, (size_t)got - at, &used, &err);
     at += used;
     if (rc < 0) {
-      log_line("%s (%s): bad frame: %s", c->peer, c->name[0] ? c->name : "?", err.message);
+      cv__daemon_log("%s (%s): bad frame: %s", c->peer, c->name[0] ? c->name : "?", err.message);
       fail_conn(c, rc, err.message);
       return;
     }
@@ -442,7 +434,7 @@ static void on_readable(cv_worker_server *s, conn *c, uint64_t now) {
       char text[CV_ERROR_MESSAGE_MAX + 32];
       snprintf(text, sizeof text, "bad %s: %s", cv_wire_type_name(c->reader.header.type),
                err.message);
-      log_line("%s (%s): %s", c->peer, c->name[0] ? c->name : "?", text);
+      cv__daemon_log("%s (%s): %s", c->peer, c->name[0] ? c->name : "?", text);
       fail_conn(c, rc, text);
       return;
     }
@@ -470,7 +462,7 @@ static void close_conn(cv_worker_server *s, size_t i) {
   if (c->worker_id) {
     worker_event(s, c, 0, now_ms());
     cv_farm_worker_lost(s->farm, c->worker_id);
-    log_line("worker %llu (%s) disconnected", (unsigned long long)c->worker_id, c->name);
+    cv__daemon_log("worker %llu (%s) disconnected", (unsigned long long)c->worker_id, c->name);
   }
   close(c->fd);
   if (c->scene) fclose(c->scene);
@@ -486,7 +478,7 @@ static void accept_all(cv_worker_server *s, uint64_t now) {
     int fd = accept4(s->listen_fd, (struct sockaddr *)&ss, &sl, SOCK_NONBLOCK | SOCK_CLOEXEC);
     if (fd < 0) return;
     if (s->num_conns >= s->cfg.max_connections) {
-      log_line("refusing a connection: %zu open, the limit", s->num_conns);
+      cv__daemon_log("refusing a connection: %zu open, the limit", s->num_conns);
       close(fd);
       continue;
     }
@@ -565,8 +557,8 @@ int cv_worker_server_poll(cv_worker_server *s, int timeout_ms) {
       if (c->state != READY && now - c->opened_ms > HANDSHAKE_MS)
         fail_conn(c, CV_EPARSE, "handshake not finished in time");
       else if (c->state == READY && quiet > s->cfg.lease_ms) {
-        log_line("worker %llu (%s) silent for %llu ms: dropped", (unsigned long long)c->worker_id,
-                 c->name, (unsigned long long)quiet);
+        cv__daemon_log("worker %llu (%s) silent for %llu ms: dropped",
+                       (unsigned long long)c->worker_id, c->name, (unsigned long long)quiet);
         fail_conn(c, CV_EPARSE, "no heartbeat within the lease");
       } else {
         give_units(s, c, now); /* work may have appeared (a new pass) */

@@ -22,18 +22,6 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-/* snprintf into a path buffer, failing the test if it does not fit. */
-static const char *pathf(char *out, size_t size, const char *fmt, ...)
-    __attribute__((format(printf, 3, 4)));
-static const char *pathf(char *out, size_t size, const char *fmt, ...) {
-  va_list ap;
-  va_start(ap, fmt);
-  int n = vsnprintf(out, size, fmt, ap);
-  va_end(ap);
-  if (n < 0 || (size_t)n >= size) CV_FAIL("path too long: %s...", out);
-  return out;
-}
-
 static unsigned char *fixture(const char *rel, size_t *n) {
   char path[PATH_MAX];
   return cv_test_read_file(cv_test_data_path(path, sizeof path, "%s", rel), n);
@@ -42,7 +30,7 @@ static unsigned char *fixture(const char *rel, size_t *n) {
 /* The names in dir, sorted, joined by ' ' into out. */
 static const char *listing(const char *dir, char *out, size_t size) {
   char cmd[PATH_MAX + 64];
-  pathf(cmd, sizeof cmd, "ls -A '%s' 2>/dev/null | tr '\\n' ' '", dir);
+  cv_test_pathf(cmd, sizeof cmd, "ls -A '%s' 2>/dev/null | tr '\\n' ' '", dir);
   FILE *p = popen(cmd, "r");
   ASSERT_TRUE(p != NULL);
   size_t n = fread(out, 1, size - 1, p);
@@ -83,7 +71,7 @@ static void test_glb(const char *scenes, cv_scene_upload_result *first) {
   ASSERT_EQ(r.existed, 0);
   ASSERT_TRUE(strcmp(r.entry, "scene.glb") == 0);
   char path[PATH_MAX];
-  pathf(path, sizeof path, "%s/%s/scene.glb", scenes, hex);
+  cv_test_pathf(path, sizeof path, "%s/%s/scene.glb", scenes, hex);
   ASSERT_TRUE(strcmp(r.blob_path, path) == 0 && strcmp(r.main_path, path) == 0);
   expect_same_bytes(path, glb, len);
   /* The counts are the renderer's own for the file. */
@@ -94,7 +82,7 @@ static void test_glb(const char *scenes, cv_scene_upload_result *first) {
   ASSERT_TRUE(info.triangles > 0);
   ASSERT_EQ(r.info.triangles, info.triangles);
   ASSERT_EQ(r.info.materials, info.materials);
-  pathf(path, sizeof path, "%s/%s", scenes, hex);
+  cv_test_pathf(path, sizeof path, "%s/%s", scenes, hex);
   expect_listing(path, "scene.glb scene.info ");
 
   /* Again: one scene, nothing rewritten, the same result. */
@@ -111,7 +99,7 @@ static void test_glb(const char *scenes, cv_scene_upload_result *first) {
   ASSERT_EQ(after.st_mtim.tv_nsec, before.st_mtim.tv_nsec);
   ASSERT_EQ(after.st_mtim.tv_sec, before.st_mtim.tv_sec);
   char want_list[200];
-  pathf(want_list, sizeof want_list, "%s ", hex);
+  cv_test_pathf(want_list, sizeof want_list, "%s ", hex);
   expect_listing(scenes, want_list);
 
   /* The same bytes claimed as an archive are not a second scene. */
@@ -134,10 +122,10 @@ static void test_tar_folders(const char *scenes, cv_scene_upload_result *obj,
   ASSERT_EQ(obj->info.triangles, 2);
   ASSERT_EQ(obj->info.punctual_lights, 1); /* from box.ecs: the sidecar came along */
   char path[PATH_MAX];
-  pathf(path, sizeof path, "%s/%s/scene.tar", scenes, obj->hex);
+  cv_test_pathf(path, sizeof path, "%s/%s/scene.tar", scenes, obj->hex);
   ASSERT_TRUE(strcmp(obj->blob_path, path) == 0);
   expect_same_bytes(path, tar, len);
-  pathf(path, sizeof path, "%s/%s/files/box/box.obj", scenes, obj->hex);
+  cv_test_pathf(path, sizeof path, "%s/%s/files/box/box.obj", scenes, obj->hex);
   ASSERT_TRUE(strcmp(obj->main_path, path) == 0);
   char src[PATH_MAX];
   size_t n;
@@ -145,7 +133,7 @@ static void test_tar_folders(const char *scenes, cv_scene_upload_result *obj,
       cv_test_read_file(cv_test_data_path(src, sizeof src, "obj/valid/ecs/box.obj"), &n);
   expect_same_bytes(path, want, n);
   free(want);
-  pathf(path, sizeof path, "%s/%s", scenes, obj->hex);
+  cv_test_pathf(path, sizeof path, "%s/%s", scenes, obj->hex);
   expect_listing(path, "files scene.info scene.tar ");
   free(tar);
 
@@ -242,7 +230,7 @@ static void download(cv__scene_cache *c, const unsigned char hash[CV_WIRE_HASH_B
 
 static void test_worker_archive(const char *tmp, const cv_scene_upload_result *obj) {
   char cache_dir[PATH_MAX], path[PATH_MAX];
-  pathf(cache_dir, sizeof cache_dir, "%s/cache", tmp);
+  cv_test_pathf(cache_dir, sizeof cache_dir, "%s/cache", tmp);
   cv__scene_cache cache;
   cv_error err;
   cv_error_clear(&err);
@@ -254,7 +242,7 @@ static void test_worker_archive(const char *tmp, const cv_scene_upload_result *o
   download(&cache, obj->hash, obj->entry, tar, len, 4096);
   ASSERT_OK(cv__cache_path(cache_dir, obj->hash, obj->entry, path, sizeof path));
   char want[PATH_MAX];
-  pathf(want, sizeof want, "%s/%s/scene.tar", cache_dir, obj->hex);
+  cv_test_pathf(want, sizeof want, "%s/%s/scene.tar", cache_dir, obj->hex);
   ASSERT_TRUE(strcmp(path, want) == 0);
 
   /* Bytes that are not the scene's are refused at the last chunk. */
@@ -282,9 +270,9 @@ static void test_worker_archive(const char *tmp, const cv_scene_upload_result *o
   ASSERT_EQ(info.triangles, 2);
   ASSERT_EQ(info.punctual_lights, 1);
   char hexdir[PATH_MAX];
-  pathf(hexdir, sizeof hexdir, "%s/%s", cache_dir, obj->hex);
+  cv_test_pathf(hexdir, sizeof hexdir, "%s/%s", cache_dir, obj->hex);
   expect_listing(hexdir, "files scene.tar ");
-  pathf(path, sizeof path, "%s/files/box/box.obj", hexdir);
+  cv_test_pathf(path, sizeof path, "%s/files/box/box.obj", hexdir);
   ASSERT_TRUE(cv_test_file_exists(path));
   const cv_scene *again = NULL;
   ASSERT_OK(cv__loaded_scene_get(&ls, cache_dir, obj->hash, obj->entry, &opt, 1, &again, &err));
@@ -338,7 +326,7 @@ static void test_worker_archive(const char *tmp, const cv_scene_upload_result *o
  * the extracted tree is kept (it is the archive's, whole). */
 static void test_worker_broken(const char *tmp) {
   char cache_dir[PATH_MAX];
-  pathf(cache_dir, sizeof cache_dir, "%s/cache2", tmp);
+  cv_test_pathf(cache_dir, sizeof cache_dir, "%s/cache2", tmp);
   cv__scene_cache cache;
   cv_error err;
   cv_error_clear(&err);
@@ -456,7 +444,7 @@ int main(void) {
   if (sodium_init() < 0) CV_FAIL("sodium_init failed");
   char tmp[PATH_MAX], scenes[PATH_MAX];
   cv_test_make_tmpdir(tmp, sizeof tmp, "test_scene_upload");
-  pathf(scenes, sizeof scenes, "%s/scenes", tmp);
+  cv_test_pathf(scenes, sizeof scenes, "%s/scenes", tmp);
   cv_scene_upload_result glb, obj, gltf;
   test_glb(scenes, &glb);
   test_tar_folders(scenes, &obj, &gltf);

@@ -19,18 +19,6 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-/* snprintf into a path buffer, failing the test if it does not fit. */
-static const char *pathf(char *out, size_t size, const char *fmt, ...)
-    __attribute__((format(printf, 3, 4)));
-static const char *pathf(char *out, size_t size, const char *fmt, ...) {
-  va_list ap;
-  va_start(ap, fmt);
-  int n = vsnprintf(out, size, fmt, ap);
-  va_end(ap);
-  if (n < 0 || (size_t)n >= size) CV_FAIL("path too long: %s...", out);
-  return out;
-}
-
 /* ---- writing archives ---- */
 
 typedef struct tarw {
@@ -159,7 +147,7 @@ static void same_file(const char *path, const char *want_path) {
 /* 1 if dir holds no entries. */
 static int folder_empty(const char *dir) {
   char cmd[PATH_MAX + 64];
-  pathf(cmd, sizeof cmd, "test -z \"$(ls -A '%s')\"", dir);
+  cv_test_pathf(cmd, sizeof cmd, "test -z \"$(ls -A '%s')\"", dir);
   return system(cmd) == 0;
 }
 
@@ -213,21 +201,21 @@ static void test_gnu_obj_folder(const char *tmp) {
   ASSERT_TRUE(strcmp(entry, "box/box.obj") == 0);
 
   char dir[PATH_MAX], path[PATH_MAX], src[PATH_MAX];
-  pathf(dir, sizeof dir, "%s/obj", tmp);
+  cv_test_pathf(dir, sizeof dir, "%s/obj", tmp);
   ASSERT_EQ(mkdir(dir, 0700), 0);
   ASSERT_OK(cv_tar_extract(t.d, t.len, dir, NULL, &err));
-  pathf(path, sizeof path, "%s/box/box.obj", dir);
+  cv_test_pathf(path, sizeof path, "%s/box/box.obj", dir);
   same_file(path, cv_test_data_path(src, sizeof src, "obj/valid/ecs/box.obj"));
   private_mode(path, 0600);
-  pathf(path, sizeof path, "%s/box/box.ecs", dir);
+  cv_test_pathf(path, sizeof path, "%s/box/box.ecs", dir);
   same_file(path, cv_test_data_path(src, sizeof src, "obj/valid/ecs/box.ecs"));
-  pathf(path, sizeof path, "%s/%s", dir, want[4]);
+  cv_test_pathf(path, sizeof path, "%s/%s", dir, want[4]);
   same_file(path, cv_test_data_path(src, sizeof src, "obj/valid/tex/checker.png"));
-  pathf(path, sizeof path, "%s/box/textures", dir);
+  cv_test_pathf(path, sizeof path, "%s/box/textures", dir);
   private_mode(path, 0700);
 
   /* The extracted folder is a scene: the quad, lit by the .ecs light. */
-  pathf(path, sizeof path, "%s/box/box.obj", dir);
+  cv_test_pathf(path, sizeof path, "%s/box/box.obj", dir);
   cv_scene *s = cv_test_load_scene(path, NULL);
   cv_scene_info info;
   cv_scene_get_info(s, &info);
@@ -251,10 +239,10 @@ static void test_pax_gltf_folder(const char *tmp) {
   ASSERT_OK(cv_tar_scene_entry(t.d, t.len, NULL, entry, sizeof entry, &err));
   ASSERT_TRUE(strcmp(entry, "tri/tri.gltf") == 0);
   char dir[PATH_MAX], path[PATH_MAX];
-  pathf(dir, sizeof dir, "%s/gltf", tmp);
+  cv_test_pathf(dir, sizeof dir, "%s/gltf", tmp);
   ASSERT_EQ(mkdir(dir, 0700), 0);
   ASSERT_OK(cv_tar_extract(t.d, t.len, dir, NULL, &err));
-  pathf(path, sizeof path, "%s/tri/tri.gltf", dir);
+  cv_test_pathf(path, sizeof path, "%s/tri/tri.gltf", dir);
   cv_scene *s = cv_test_load_scene(path, NULL);
   cv_scene_info info;
   cv_scene_get_info(s, &info);
@@ -262,10 +250,11 @@ static void test_pax_gltf_folder(const char *tmp) {
   cv_scene_free(s);
   /* Nothing but the archive's own files (no PaxHeaders). */
   char cmd[3 * PATH_MAX];
-  pathf(cmd, sizeof cmd,
-        "test \"$(ls -A '%s')\" = tri && test \"$(ls -A '%s/tri' | tr '\\n' ' ')\" = 'tri.bin "
-        "tri.gltf '",
-        dir, dir);
+  cv_test_pathf(
+      cmd, sizeof cmd,
+      "test \"$(ls -A '%s')\" = tri && test \"$(ls -A '%s/tri' | tr '\\n' ' ')\" = 'tri.bin "
+      "tri.gltf '",
+      dir, dir);
   ASSERT_EQ(system(cmd), 0);
   tw_free(&t);
 }
@@ -577,16 +566,16 @@ static void test_entry_parse(void) {
 
 static void test_extract_confined(const char *tmp) {
   char dir[PATH_MAX], outside[PATH_MAX], path[PATH_MAX];
-  pathf(dir, sizeof dir, "%s/target", tmp);
-  pathf(outside, sizeof outside, "%s/outside", tmp);
+  cv_test_pathf(dir, sizeof dir, "%s/target", tmp);
+  cv_test_pathf(outside, sizeof outside, "%s/outside", tmp);
   ASSERT_EQ(mkdir(dir, 0700), 0);
   ASSERT_EQ(mkdir(outside, 0700), 0);
   /* Links planted in the target folder before extraction. */
-  pathf(path, sizeof path, "%s/evil", dir);
+  cv_test_pathf(path, sizeof path, "%s/evil", dir);
   ASSERT_EQ(symlink(outside, path), 0);
-  pathf(path, sizeof path, "%s/dangling.obj", dir);
+  cv_test_pathf(path, sizeof path, "%s/dangling.obj", dir);
   char dangling[PATH_MAX + 16];
-  pathf(dangling, sizeof dangling, "%s/created.obj", outside);
+  cv_test_pathf(dangling, sizeof dangling, "%s/created.obj", outside);
   ASSERT_EQ(symlink(dangling, path), 0);
 
   cv_error err;
@@ -615,7 +604,7 @@ static void test_extract_confined(const char *tmp) {
 
   /* A path given twice, a file used as a folder. */
   char sub[PATH_MAX];
-  pathf(sub, sizeof sub, "%s/twice", tmp);
+  cv_test_pathf(sub, sizeof sub, "%s/twice", tmp);
   ASSERT_EQ(mkdir(sub, 0700), 0);
   tw_file(&t, "a.obj", "v 0 0 0\n");
   tw_file(&t, "a.obj", "v 1 1 1\n");
@@ -624,7 +613,7 @@ static void test_extract_confined(const char *tmp) {
   ASSERT_EQ(cv_tar_extract(t.d, t.len, sub, NULL, &err), CV_EINVAL);
   ASSERT_TRUE(strstr(err.message, "tar member 2 'a.obj': exists already") != NULL);
   tw_free(&t);
-  pathf(sub, sizeof sub, "%s/fileasdir", tmp);
+  cv_test_pathf(sub, sizeof sub, "%s/fileasdir", tmp);
   ASSERT_EQ(mkdir(sub, 0700), 0);
   tw_file(&t, "a", "x");
   tw_file(&t, "a/b", "x");
@@ -635,7 +624,7 @@ static void test_extract_confined(const char *tmp) {
   tw_free(&t);
 
   /* A bad member anywhere writes nothing at all. */
-  pathf(sub, sizeof sub, "%s/nothing", tmp);
+  cv_test_pathf(sub, sizeof sub, "%s/nothing", tmp);
   ASSERT_EQ(mkdir(sub, 0700), 0);
   tw_dir(&t, "scene/");
   tw_file(&t, "scene/a.obj", "v 0 0 0\n");
@@ -644,12 +633,12 @@ static void test_extract_confined(const char *tmp) {
   cv_error_clear(&err);
   ASSERT_EQ(cv_tar_extract(t.d, t.len, sub, NULL, &err), CV_EPARSE);
   ASSERT_TRUE(folder_empty(sub));
-  pathf(path, sizeof path, "%s/escape", tmp);
+  cv_test_pathf(path, sizeof path, "%s/escape", tmp);
   ASSERT_TRUE(access(path, F_OK) != 0);
   tw_free(&t);
 
   /* Removing a tree removes links, never what they point to. */
-  pathf(path, sizeof path, "%s/keep", outside);
+  cv_test_pathf(path, sizeof path, "%s/keep", outside);
   cv_test_write_file(path, "k", 1);
   cv_error_clear(&err);
   ASSERT_OK(cv_tar_remove_tree(dir, &err));

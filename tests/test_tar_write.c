@@ -5,6 +5,7 @@
  * paths ustar or the server cannot hold, files changing under it). */
 #include "cv_tar.h"
 #include "cv_test.h"
+#include "test_util.h"
 #include "tar_write.h"
 
 #include <errno.h>
@@ -18,21 +19,10 @@
 
 static char root[64];
 
-static const char *pathf(char *out, size_t size, const char *fmt, ...)
-    __attribute__((format(printf, 3, 4)));
-static const char *pathf(char *out, size_t size, const char *fmt, ...) {
-  va_list ap;
-  va_start(ap, fmt);
-  int n = vsnprintf(out, size, fmt, ap);
-  va_end(ap);
-  if (n < 0 || (size_t)n >= size) CV_FAIL("path too long: %s...", out);
-  return out;
-}
-
 /* dir/rel with n bytes of data, its folders made as needed. */
 static void put(const char *dir, const char *rel, const void *data, size_t n) {
   char path[1024];
-  pathf(path, sizeof path, "%s/%s", dir, rel);
+  cv_test_pathf(path, sizeof path, "%s/%s", dir, rel);
   for (char *s = path + strlen(dir) + 1; (s = strchr(s, '/')); s++) {
     *s = '\0';
     if (mkdir(path, 0755) != 0 && errno != EEXIST) CV_FAIL("mkdir %s: %s", path, strerror(errno));
@@ -103,7 +93,7 @@ static unsigned char *archive(const char *dir, size_t *len) {
 
 static void test_round_trip(void) {
   char dir[128];
-  pathf(dir, sizeof dir, "%s/scene", root);
+  cv_test_pathf(dir, sizeof dir, "%s/scene", root);
   ASSERT_OK(mkdir(dir, 0755));
   static expect files[16];
   size_t n = 0;
@@ -111,7 +101,7 @@ static void test_round_trip(void) {
       "textures_for_a_scene_with_a_rather_long_folder_name_that_keeps_going_on_and_on/"
       "second_level_of_folders_also_long";
   char long_path[300];
-  pathf(long_path, sizeof long_path, "%s/bricks_diffuse.png", long_dir);
+  cv_test_pathf(long_path, sizeof long_path, "%s/bricks_diffuse.png", long_dir);
   ASSERT_TRUE(strlen(long_path) > 100);
   char name100[101];
   memset(name100, 'n', 100);
@@ -123,7 +113,7 @@ static void test_round_trip(void) {
   srand(7);
   for (size_t i = 0; i < sizeof names / sizeof names[0]; i++) {
     expect *e = &files[n++];
-    pathf(e->path, sizeof e->path, "%s", names[i]);
+    cv_test_pathf(e->path, sizeof e->path, "%s", names[i]);
     e->size = sizes[i];
     e->data = malloc(e->size + 1);
     for (size_t b = 0; b < e->size; b++) e->data[b] = (unsigned char)rand();
@@ -184,9 +174,9 @@ static void test_round_trip(void) {
 
   /* The same folder again, after its times and modes changed: the same bytes. */
   char p[1024];
-  ASSERT_OK(chmod(pathf(p, sizeof p, "%s/scene.obj", dir), 0600));
+  ASSERT_OK(chmod(cv_test_pathf(p, sizeof p, "%s/scene.obj", dir), 0600));
   struct timespec times[2] = {{12345, 0}, {67890, 0}};
-  ASSERT_OK(utimensat(AT_FDCWD, pathf(p, sizeof p, "%s/a/b/c/deep.txt", dir), times, 0));
+  ASSERT_OK(utimensat(AT_FDCWD, cv_test_pathf(p, sizeof p, "%s/a/b/c/deep.txt", dir), times, 0));
   size_t len2;
   unsigned char *again = archive(dir, &len2);
   ASSERT_EQ(len2, len);
@@ -196,15 +186,15 @@ static void test_round_trip(void) {
   /* The system's tar lists it cleanly and extracts the same files. */
   if (tar_on_path()) {
     char file[128], out[128], errs[128], dest[128], cmd[1024];
-    pathf(file, sizeof file, "%s/scene.tar", root);
-    pathf(out, sizeof out, "%s/tar.out", root);
-    pathf(errs, sizeof errs, "%s/tar.err", root);
-    pathf(dest, sizeof dest, "%s/extracted", root);
+    cv_test_pathf(file, sizeof file, "%s/scene.tar", root);
+    cv_test_pathf(out, sizeof out, "%s/tar.out", root);
+    cv_test_pathf(errs, sizeof errs, "%s/tar.err", root);
+    cv_test_pathf(dest, sizeof dest, "%s/extracted", root);
     FILE *f = fopen(file, "wb");
     ASSERT_TRUE(f && fwrite(data, 1, len, f) == len && fclose(f) == 0);
     ASSERT_OK(mkdir(dest, 0755));
-    pathf(cmd, sizeof cmd, "tar -tvf '%s' >'%s' 2>'%s' && tar -xf '%s' -C '%s' 2>>'%s'", file, out,
-          errs, file, dest, errs);
+    cv_test_pathf(cmd, sizeof cmd, "tar -tvf '%s' >'%s' 2>'%s' && tar -xf '%s' -C '%s' 2>>'%s'",
+                  file, out, errs, file, dest, errs);
     int status = system(cmd);
     char *listing = slurp(out, NULL), *complaints = slurp(errs, NULL);
     if (status != 0 || !complaints || complaints[0])
@@ -213,7 +203,7 @@ static void test_round_trip(void) {
       if (!contains(listing, files[k].path))
         CV_FAIL("tar -tvf does not list '%s':\n%s", files[k].path, listing);
       size_t got_len;
-      char *got = slurp(pathf(p, sizeof p, "%s/%s", dest, files[k].path), &got_len);
+      char *got = slurp(cv_test_pathf(p, sizeof p, "%s/%s", dest, files[k].path), &got_len);
       if (!got || got_len != files[k].size || memcmp(got, files[k].data, got_len) != 0)
         CV_FAIL("tar -xf gave a different '%s'", files[k].path);
       free(got);
@@ -242,21 +232,21 @@ static void expect_refusal(const char *dir, int code, const char *words, const c
 static void test_refusals(void) {
   char dir[128], p[1024];
   /* A symbolic link, even to a file inside. */
-  pathf(dir, sizeof dir, "%s/linked", root);
+  cv_test_pathf(dir, sizeof dir, "%s/linked", root);
   ASSERT_OK(mkdir(dir, 0755));
   put(dir, "scene.obj", "v 0 0 0\n", 8);
-  ASSERT_OK(mkdir(pathf(p, sizeof p, "%s/sub", dir), 0755));
-  ASSERT_OK(symlink("../scene.obj", pathf(p, sizeof p, "%s/sub/alias.obj", dir)));
+  ASSERT_OK(mkdir(cv_test_pathf(p, sizeof p, "%s/sub", dir), 0755));
+  ASSERT_OK(symlink("../scene.obj", cv_test_pathf(p, sizeof p, "%s/sub/alias.obj", dir)));
   expect_refusal(dir, CV_EINVAL, "symbolic link", "sub/alias.obj");
 
   /* A FIFO. */
-  pathf(dir, sizeof dir, "%s/fifo", root);
+  cv_test_pathf(dir, sizeof dir, "%s/fifo", root);
   ASSERT_OK(mkdir(dir, 0755));
-  ASSERT_OK(mkfifo(pathf(p, sizeof p, "%s/pipe", dir), 0644));
+  ASSERT_OK(mkfifo(cv_test_pathf(p, sizeof p, "%s/pipe", dir), 0644));
   expect_refusal(dir, CV_EINVAL, "not a regular file", "pipe");
 
   /* A file name of 101 bytes: no ustar split holds it. */
-  pathf(dir, sizeof dir, "%s/longname", root);
+  cv_test_pathf(dir, sizeof dir, "%s/longname", root);
   ASSERT_OK(mkdir(dir, 0755));
   char name[102];
   memset(name, 'x', 101);
@@ -265,7 +255,7 @@ static void test_refusals(void) {
   expect_refusal(dir, CV_EINVAL, "ustar", name);
 
   /* A path over CV_TAR_PATH_MAX bytes. */
-  pathf(dir, sizeof dir, "%s/longpath", root);
+  cv_test_pathf(dir, sizeof dir, "%s/longpath", root);
   ASSERT_OK(mkdir(dir, 0755));
   char rel[400] = "";
   for (int k = 0; k < 5; k++) strcat(rel, "folder_of_fifty_bytes_with_a_long_name_0123456789/");
@@ -275,7 +265,7 @@ static void test_refusals(void) {
   expect_refusal(dir, CV_EINVAL, "bytes", "folder_of_fifty");
 
   /* Deeper than the server takes. */
-  pathf(dir, sizeof dir, "%s/deep", root);
+  cv_test_pathf(dir, sizeof dir, "%s/deep", root);
   ASSERT_OK(mkdir(dir, 0755));
   char deep[200] = "";
   for (int k = 0; k < CV_TAR_WRITE_MAX_DEPTH; k++) strcat(deep, "d/");
@@ -284,7 +274,7 @@ static void test_refusals(void) {
   expect_refusal(dir, CV_EINVAL, "deeper", "d/d/d");
 
   /* A file that grows after it was listed. */
-  pathf(dir, sizeof dir, "%s/growing", root);
+  cv_test_pathf(dir, sizeof dir, "%s/growing", root);
   ASSERT_OK(mkdir(dir, 0755));
   put(dir, "scene.obj", "v 0 0 0\n", 8);
   cv_tar_writer *w;
@@ -298,7 +288,7 @@ static void test_refusals(void) {
   cv_tar_writer_free(w);
 
   /* An empty folder: the end blocks only. */
-  pathf(dir, sizeof dir, "%s/empty", root);
+  cv_test_pathf(dir, sizeof dir, "%s/empty", root);
   ASSERT_OK(mkdir(dir, 0755));
   unsigned char *data;
   size_t len;
@@ -308,12 +298,13 @@ static void test_refusals(void) {
   free(data);
 
   /* Not a folder at all. */
-  expect_refusal(pathf(p, sizeof p, "%s/missing", root), CV_EIO, "cannot open", "missing");
+  expect_refusal(cv_test_pathf(p, sizeof p, "%s/missing", root), CV_EIO, "cannot open", "missing");
 }
 
 int main(void) {
   const char *tmp = getenv("TMPDIR");
-  pathf(root, sizeof root, "%s/cv_tar_write_XXXXXX", tmp && strlen(tmp) < 30 ? tmp : "/tmp");
+  cv_test_pathf(root, sizeof root, "%s/cv_tar_write_XXXXXX",
+                tmp && strlen(tmp) < 30 ? tmp : "/tmp");
   if (!mkdtemp(root)) CV_FAIL("mkdtemp: %s", strerror(errno));
   test_round_trip();
   test_refusals();

@@ -105,3 +105,12 @@ void cv_test_expect_error(const char *what, int rc, const cv_error *err, int cod
   if (fragment && !strstr(err->message, fragment))
     CV_FAIL("%s: message lacks '%s': %s", what, fragment, buf);
 }
+
+const char *cv_test_pathf(char *out, size_t size, const char *fmt, ...) {
+  va_list ap;
+  va_start(ap, fmt);
+  int n = vsnprintf(out, size, fmt, ap);
+  va_end(ap);
+  if (n < 0 || (size_t)n >= size) CV_FAIL("path too long: %s...", out);
+  return out;
+}

@@ -23,6 +23,11 @@ unsigned char *cv_test_read_file(const char *path, size_t *n);
 /* 1 if path can be opened for reading (a probe for optional inputs). */
 int cv_test_file_exists(const char *path);
 
+/* snprintf into out (size bytes) and returns it; fails the test if the
+ * path does not fit. */
+const char *cv_test_pathf(char *out, size_t size, const char *fmt, ...)
+    __attribute__((format(printf, 3, 4)));
+
 /* Makes a new private directory $TMPDIR/<prefix>_XXXXXX (/tmp when TMPDIR is
  * unset or empty) and writes its path to out; fails the test if it cannot. */
 void cv_test_make_tmpdir(char *out, size_t size, const char *prefix);
