@@ -441,8 +441,9 @@ int main(int argc, char **argv) {
       status = 0;
     } else {
       const char *e = json_string_value(json_object_get(j, "error"));
-      fprintf(stderr, "converged: job %llu %s%s%s%s\n", (unsigned long long)job,
-              state ? state : "?", e ? ": " : "", e ? e : "", path ? "" : "");
+      fprintf(stderr, "converged: job %llu %s%s%s\n", (unsigned long long)job, state ? state : "?",
+              e ? ": " : "", e ? e : "");
+      /* Done, but its result could not be copied out. */
       if (path) fprintf(stderr, "converged: %s\n", cv_error_format(&err, buf, sizeof buf));
       status = state && strcmp(state, "cancelled") == 0 ? 0 : 1;
     }
