@@ -7,7 +7,7 @@
  * (the farm has no units of the job out, so nothing merges into the frame);
  * the loop thread reads only the job's own copies (history, state) until
  * cv_jobs_poll takes the job back. */
-#include "cv_jobs.h"
+#include "jobs_internal.h"
 
 #include "cv_files.h"
 #include "daemon_log.h"
@@ -32,91 +32,26 @@
 #define UNIT_FLUSH_MS 1000
 #define UNIT_FLUSH_COUNT 4096
 
-typedef enum job_state {
-  JOB_QUEUED, /* no unit merged yet */
-  JOB_RUNNING,
-  JOB_ANALYSING,
-  JOB_DONE,
-  JOB_CANCELLED,
-  JOB_FAILED,
-} job_state;
+const char *const cv__job_state_names[] = {"queued", "running",   "analysing",
+                                           "done",   "cancelled", "failed"};
 
-static const char *const state_names[] = {"queued", "running",   "analysing",
-                                          "done",   "cancelled", "failed"};
-
-typedef struct job {
-  uint64_t id;
-  cv_job_spec spec;
-  job_state state;
-  cv_pass_loop *loop;
-  cv_pass_record *history; /* the loop thread's copy of the loop's history */
-  size_t num_history;
-  uint32_t planned_end; /* the pass being rendered ends here */
-  uint32_t spp_merged;  /* every pixel has this many (a farm pass boundary) */
-  uint32_t resumed_spp; /* samples the job had when this process took it */
-  cv_stop_reason stop;
-  char error[CV_ERROR_MESSAGE_MAX];
-  int64_t created_ms, finished_ms; /* wall clock */
-  double run_started;              /* monotonic: this process began rendering it */
-  double pass_started;             /* monotonic: the pass being rendered began */
-  int has_preview, has_result;
-  char dir[4200];
-  /* The analysis thread's in and out. */
-  const cv_moments *frame;
-  const cv_merge *checkpoint; /* to write first, or NULL */
-  uint32_t checkpoint_pass;
-  double render_seconds;
-  int analysis_rc;
-  char analysis_error[CV_ERROR_MESSAGE_MAX + 300];
-  int more;
-  uint32_t next_end;
-} job;
-
-typedef struct worker_row {
-  uint64_t session;
-  int64_t row;
-  uint64_t units;
-} worker_row;
-
-struct cv_jobs {
-  cv_jobs_config cfg;
-  char state_dir[4096];
-  job **jobs;
-  size_t num_jobs, cap_jobs;
-  /* The analysis thread. */
-  pthread_t thread;
-  int thread_started;
-  pthread_mutex_t mu;
-  pthread_cond_t wake;
-  job **queue, **done;
-  size_t num_queue, num_done, cap_lists;
-  int quit;
-  /* Units merged and not yet in the store. */
-  cv_store_unit *units;
-  size_t num_units, cap_units;
-  uint64_t last_flush_ms;
-  worker_row *workers;
-  size_t num_workers, cap_workers;
-  uint64_t passes_analysed, units_recorded;
-};
-
-static int64_t wall_ms(void) {
+int64_t cv__wall_ms(void) {
   struct timespec ts;
   clock_gettime(CLOCK_REALTIME, &ts);
   return (int64_t)ts.tv_sec * 1000 + ts.tv_nsec / 1000000;
 }
 
-static job *find_job(const cv_jobs *js, uint64_t id) {
+job *cv__job_find(const cv_jobs *js, uint64_t id) {
   for (size_t i = 0; i < js->num_jobs; i++)
     if (js->jobs[i]->id == id) return js->jobs[i];
   return NULL;
 }
 
-static int finished(const job *j) {
+int cv__job_finished(const job *j) {
   return j->state == JOB_DONE || j->state == JOB_CANCELLED || j->state == JOB_FAILED;
 }
 
-static void job_path(const job *j, const char *name, char *out, size_t size) {
+void cv__job_path(const job *j, const char *name, char *out, size_t size) {
   snprintf(out, size, "%s/%s", j->dir, name);
 }
 
@@ -126,7 +61,7 @@ static void job_path(const job *j, const char *name, char *out, size_t size) {
 static int store_job(cv_jobs *js, const job *j, cv_error *err) {
   cv_store_job row = {
       .id = j->id,
-      .state = state_names[j->state],
+      .state = cv__job_state_names[j->state],
       .spp_done = j->spp_merged,
       .planned_end = j->planned_end,
       .stop_reason = j->stop != CV_STOP_RUNNING ? cv_stop_reason_name(j->stop) : NULL,
@@ -137,7 +72,7 @@ static int store_job(cv_jobs *js, const job *j, cv_error *err) {
   return cv_store_job_update(js->cfg.store, &row, err);
 }
 
-static void store_job_logged(cv_jobs *js, const job *j) {
+void cv__job_store_logged(cv_jobs *js, const job *j) {
   cv_error err = {0};
   char buf[CV_ERROR_MESSAGE_MAX + 300];
   if (store_job(js, j, &err))
@@ -160,10 +95,10 @@ static void flush_units(cv_jobs *js, uint64_t now_ms) {
 
 static void fail_job(cv_jobs *js, job *j, const char *why) {
   j->state = JOB_FAILED;
-  j->finished_ms = wall_ms();
+  j->finished_ms = cv__wall_ms();
   snprintf(j->error, sizeof j->error, "%s", why);
   cv__daemon_log("job %" PRIu64 " failed: %s", j->id, why);
-  store_job_logged(js, j);
+  cv__job_store_logged(js, j);
 }
 
 /* The frame to disk, atomically (cv_merge_checkpoint_write), before the
@@ -173,7 +108,7 @@ static void write_checkpoint(const job *j, const cv_merge *m, uint32_t pass, uin
   char path[4400];
   cv_error err = {0};
   char buf[CV_ERROR_MESSAGE_MAX + 300];
-  job_path(j, "frame.ckpt", path, sizeof path);
+  cv__job_path(j, "frame.ckpt", path, sizeof path);
   if (cv_merge_checkpoint_write(m, path, &err))
     cv__daemon_log("job %" PRIu64 " pass %u: checkpoint failed (a restart redoes it): %s", j->id,
                    pass, cv_error_format(&err, buf, sizeof buf));
@@ -204,7 +139,7 @@ static void analyse(job *j) {
   const cv_film *film = cv_pass_loop_film(j->loop);
   const cv_analysis *analysis = cv_pass_loop_analysis(j->loop);
   if (!rc) {
-    job_path(j, "preview.png", path, sizeof path);
+    cv__job_path(j, "preview.png", path, sizeof path);
     rc = cv_outputs_write_preview(path, film, analysis, &err);
   }
   uint32_t begin = 0;
@@ -214,14 +149,14 @@ static void analyse(job *j) {
     memset(&attrs, 0, sizeof attrs);
     if (result_attributes(j, j->loop, &attrs))
       rc = cv_error_set(&err, CV_ELIMIT, NULL, 0, "too many or too long attributes");
-    job_path(j, "result.exr", path, sizeof path);
+    cv__job_path(j, "result.exr", path, sizeof path);
     if (!rc) rc = cv_outputs_write_exr(path, film, analysis, &attrs, &err);
     cv_image_free(&attrs);
     json_t *report = rc ? NULL : cv_report_job(j->loop);
     if (report) {
       json_object_set_new(report, "scene", json_string(j->spec.scene));
       json_object_set_new(report, "job", json_integer((json_int_t)j->id));
-      job_path(j, "report.json", path, sizeof path);
+      cv__job_path(j, "report.json", path, sizeof path);
       rc = cv_outputs_write_report(path, report, &err);
     }
   }
@@ -248,7 +183,7 @@ static void *analysis_main(void *arg) {
 
 /* Hands the job's whole pass to the analysis thread. The lists hold every
  * job at most once, so they never need more room than there are jobs. */
-static void queue_analysis(cv_jobs *js, job *j, const cv_moments *frame) {
+void cv__job_queue_analysis(cv_jobs *js, job *j, const cv_moments *frame) {
   j->state = JOB_ANALYSING;
   j->frame = frame;
   j->render_seconds = cv__monotonic_seconds() - j->pass_started;
@@ -263,7 +198,7 @@ static void queue_analysis(cv_jobs *js, job *j, const cv_moments *frame) {
 static void on_farm_pass(void *user, uint64_t job_id, uint32_t pass, uint32_t spp,
                          const cv_merge *m) {
   cv_jobs *js = user;
-  job *j = find_job(js, job_id);
+  job *j = cv__job_find(js, job_id);
   if (!j) return;
   j->spp_merged = spp;
   flush_units(js, (uint64_t)(cv__monotonic_seconds() * 1000.0));
@@ -274,12 +209,12 @@ static void on_farm_pass(void *user, uint64_t job_id, uint32_t pass, uint32_t sp
      * workers or HTTP). */
     j->checkpoint = m;
     j->checkpoint_pass = pass;
-    queue_analysis(js, j, cv_merge_frame(m));
+    cv__job_queue_analysis(js, j, cv_merge_frame(m));
   } else {
     /* Mid-pass the farm merges on at once: written here, while it holds. */
     write_checkpoint(j, m, pass, spp);
   }
-  store_job_logged(js, j);
+  cv__job_store_logged(js, j);
 }
 
 /* Units of the job failed on CV_FARM_MAX_UNIT_FAILURES occasions (its
@@ -287,8 +222,8 @@ static void on_farm_pass(void *user, uint64_t job_id, uint32_t pass, uint32_t sp
  * stopped it; it ends failed with the workers' reason. */
 static void on_farm_job_failed(void *user, uint64_t job_id, const char *message) {
   cv_jobs *js = user;
-  job *j = find_job(js, job_id);
-  if (!j || finished(j)) return;
+  job *j = cv__job_find(js, job_id);
+  if (!j || cv__job_finished(j)) return;
   cv_pass_loop_cancel(j->loop);
   char why[CV_ERROR_MESSAGE_MAX];
   snprintf(why, sizeof why, "the workers cannot render it: %s", message);
@@ -297,7 +232,7 @@ static void on_farm_job_failed(void *user, uint64_t job_id, const char *message)
 
 static void on_farm_unit(void *user, const cv_unit *u, uint64_t worker_id) {
   cv_jobs *js = user;
-  job *j = find_job(js, u->job_id);
+  job *j = cv__job_find(js, u->job_id);
   if (j && j->state == JOB_QUEUED) j->state = JOB_RUNNING;
   int64_t row = 0;
   for (size_t i = 0; i < js->num_workers; i++)
@@ -327,7 +262,7 @@ static void on_farm_unit(void *user, const cv_unit *u, uint64_t worker_id) {
       .h = u->tile_h,
       .spp_begin = u->spp_begin,
       .spp_end = u->spp_end,
-      .done_ms = wall_ms(),
+      .done_ms = cv__wall_ms(),
   };
 }
 
@@ -343,7 +278,8 @@ void cv_jobs_worker_event(cv_jobs *js, const cv_worker_info *w, int connected) {
       js->cap_workers = cap;
     }
     int64_t row = 0;
-    if (cv_store_worker_connected(js->cfg.store, w->name, w->peer, w->cores, wall_ms(), &row, &err))
+    if (cv_store_worker_connected(js->cfg.store, w->name, w->peer, w->cores, cv__wall_ms(), &row,
+                                  &err))
       cv__daemon_log("cannot record worker %s: %s", w->name,
                      cv_error_format(&err, buf, sizeof buf));
     js->workers[js->num_workers++] = (worker_row){w->worker_id, row, 0};
@@ -351,8 +287,9 @@ void cv_jobs_worker_event(cv_jobs *js, const cv_worker_info *w, int connected) {
   }
   for (size_t i = 0; i < js->num_workers; i++) {
     if (js->workers[i].session != w->worker_id) continue;
-    if (js->workers[i].row && cv_store_worker_disconnected(js->cfg.store, js->workers[i].row,
-                                                           wall_ms(), js->workers[i].units, &err))
+    if (js->workers[i].row &&
+        cv_store_worker_disconnected(js->cfg.store, js->workers[i].row, cv__wall_ms(),
+                                     js->workers[i].units, &err))
       cv__daemon_log("cannot record worker %s leaving: %s", w->name,
                      cv_error_format(&err, buf, sizeof buf));
     js->workers[i] = js->workers[--js->num_workers];
@@ -431,7 +368,7 @@ static int parse_hex_hash(const char *text, unsigned char hash[CV_WIRE_HASH_BYTE
 }
 
 /* The spec's scene as a farm scene hash. */
-static int resolve_scene(cv_jobs *js, cv_job_spec *spec, cv_error *err) {
+int cv__job_resolve_scene(cv_jobs *js, cv_job_spec *spec, cv_error *err) {
   uint64_t size;
   if (parse_hex_hash(spec->scene, spec->farm.scene_hash)) {
     if (!cv_farm_scene_path(js->cfg.farm, spec->farm.scene_hash, &size))
@@ -448,7 +385,7 @@ static int resolve_scene(cv_jobs *js, cv_job_spec *spec, cv_error *err) {
 
 /* Room for one more job in the list and in the analysis thread's lists
  * (each holds a job at most once, so they never need more than the jobs). */
-static int reserve_job(cv_jobs *js, cv_error *err) {
+int cv__jobs_reserve(cv_jobs *js, cv_error *err) {
   if (js->num_jobs == js->cap_jobs) {
     size_t cap = js->cap_jobs ? 2 * js->cap_jobs : 16;
     job **grown = realloc(js->jobs, cap * sizeof *grown);
@@ -467,8 +404,8 @@ static int reserve_job(cv_jobs *js, cv_error *err) {
 }
 
 /* A job in memory with its pass loop, not yet in the farm. */
-static int new_job(cv_jobs *js, const cv_job_spec *spec, uint64_t id, job **out, cv_error *err) {
-  int rc = reserve_job(js, err);
+int cv__job_new(cv_jobs *js, const cv_job_spec *spec, uint64_t id, job **out, cv_error *err) {
+  int rc = cv__jobs_reserve(js, err);
   if (rc) return rc;
   job *j = calloc(1, sizeof *j);
   if (!j) return cv_error_set(err, CV_ENOMEM, NULL, 0, "out of memory");
@@ -491,7 +428,7 @@ static int new_job(cv_jobs *js, const cv_job_spec *spec, uint64_t id, job **out,
   return CV_OK;
 }
 
-static void drop_new_job(job *j) {
+void cv__job_drop(job *j) {
   cv_pass_loop_release(j->loop);
   free(j->history);
   free(j);
@@ -518,17 +455,17 @@ static int insert_job_row(void *user, cv_error *err) {
 int cv_jobs_submit(cv_jobs *js, const cv_job_spec *in, uint64_t *id, cv_error *err) {
   cv_job_spec spec = *in;
   char options[CV_WIRE_OPTIONS_MAX + 1];
-  int rc = resolve_scene(js, &spec, err);
+  int rc = cv__job_resolve_scene(js, &spec, err);
   if (!rc) rc = cv_job_spec_scene_options(&spec, options, sizeof options, err);
   if (rc) return rc;
   /* The pass loop checks the goal before anything is stored. */
   job *j = NULL;
-  rc = new_job(js, &spec, 0, &j, err);
+  rc = cv__job_new(js, &spec, 0, &j, err);
   if (rc) return rc;
-  submit_ctx ctx = {js, &spec, 0, wall_ms()};
+  submit_ctx ctx = {js, &spec, 0, cv__wall_ms()};
   rc = cv_store_transaction(js->cfg.store, insert_job_row, &ctx, err);
   if (rc) {
-    drop_new_job(j);
+    cv__job_drop(j);
     return rc;
   }
   j->id = ctx.id;
@@ -555,237 +492,13 @@ int cv_jobs_submit(cv_jobs *js, const cv_job_spec *in, uint64_t *id, cv_error *e
     return rc;
   }
   j->run_started = j->pass_started = cv__monotonic_seconds();
-  store_job_logged(js, j);
+  cv__job_store_logged(js, j);
   char goal[256];
   cv_goal_format(&spec.goal, goal, sizeof goal);
   cv__daemon_log("job %" PRIu64 ": %s %ux%u, %s", j->id, spec.scene, spec.farm.width,
                  spec.farm.height, goal);
   *id = j->id;
   return CV_OK;
-}
-
-/* ---- resume ---- */
-
-typedef struct stored_job {
-  uint64_t id;
-  char *spec_json;
-  char state[16];
-  char *stop_reason, *error;
-  uint32_t planned_end, spp_done;
-  int64_t created_ms, finished_ms;
-} stored_job;
-
-typedef struct stored_jobs {
-  stored_job *items;
-  size_t count, cap;
-} stored_jobs;
-
-static int collect_job(void *user, const cv_store_job *row) {
-  stored_jobs *l = user;
-  if (l->count == l->cap) {
-    size_t cap = l->cap ? 2 * l->cap : 16;
-    stored_job *grown = realloc(l->items, cap * sizeof *grown);
-    if (!grown) return CV_ENOMEM;
-    l->items = grown;
-    l->cap = cap;
-  }
-  stored_job *sj = &l->items[l->count];
-  memset(sj, 0, sizeof *sj);
-  sj->id = row->id;
-  sj->spec_json = strdup(row->spec_json ? row->spec_json : "");
-  sj->stop_reason = row->stop_reason ? strdup(row->stop_reason) : NULL;
-  sj->error = row->error ? strdup(row->error) : NULL;
-  snprintf(sj->state, sizeof sj->state, "%s", row->state ? row->state : "");
-  sj->planned_end = row->planned_end;
-  sj->spp_done = row->spp_done;
-  sj->created_ms = row->created_ms;
-  sj->finished_ms = row->finished_ms;
-  l->count++;
-  if (!sj->spec_json) return CV_ENOMEM;
-  return 0;
-}
-
-typedef struct stored_passes {
-  cv_pass_record *records;
-  size_t count, cap;
-} stored_passes;
-
-static int collect_pass(void *user, uint32_t pass, uint32_t planned_end, const cv_pass_record *r) {
-  (void)pass;
-  (void)planned_end;
-  stored_passes *l = user;
-  if (l->count == l->cap) {
-    size_t cap = l->cap ? 2 * l->cap : 16;
-    cv_pass_record *grown = realloc(l->records, cap * sizeof *grown);
-    if (!grown) return CV_ENOMEM;
-    l->records = grown;
-    l->cap = cap;
-  }
-  l->records[l->count++] = *r;
-  return 0;
-}
-
-static int register_stored_scene(void *user, const cv_store_scene *s) {
-  cv_jobs *js = user;
-  unsigned char hash[CV_WIRE_HASH_BYTES];
-  cv_error err = {0};
-  char buf[CV_ERROR_MESSAGE_MAX + 300];
-  if (cv_farm_add_scene(js->cfg.farm, s->path, s->entry, hash, &err))
-    cv__daemon_log("stored scene %s is unusable: %s", s->hash_hex,
-                   cv_error_format(&err, buf, sizeof buf));
-  return 0;
-}
-
-/* One stored job back into the farm where its checkpoint stands. */
-static int resume_one(cv_jobs *js, const stored_job *sj, cv_error *err) {
-  cv_job_spec spec;
-  int rc = cv_job_spec_parse(sj->spec_json, strlen(sj->spec_json), &spec, err);
-  char options[CV_WIRE_OPTIONS_MAX + 1];
-  if (!rc) rc = resolve_scene(js, &spec, err);
-  if (!rc) rc = cv_job_spec_scene_options(&spec, options, sizeof options, err);
-  job *j = NULL;
-  if (!rc) rc = new_job(js, &spec, sj->id, &j, err);
-  if (rc) return rc;
-  j->created_ms = sj->created_ms;
-  char path[4400];
-  job_path(j, "frame.ckpt", path, sizeof path);
-  cv_merge *frame = NULL;
-  cv_error cerr = {0};
-  char buf[CV_ERROR_MESSAGE_MAX + 300];
-  int crc = cv_merge_checkpoint_read(path, &frame, &cerr);
-  if (crc && crc != CV_ENOTFOUND)
-    cv__daemon_log("job %" PRIu64 ": starting over, the checkpoint is unusable: %s", j->id,
-                   cv_error_format(&cerr, buf, sizeof buf));
-  uint32_t at = frame ? cv_merge_frame_samples(frame) : 0;
-  stored_passes passes = {0};
-  rc = cv_store_passes_each(js->cfg.store, j->id, collect_pass, &passes, err);
-  /* The analysed passes the frame holds; the one ending at the
-   * checkpoint only if its decision (a later planned end) was stored. */
-  size_t keep = 0;
-  uint32_t planned = sj->planned_end;
-  while (!rc && keep < passes.count && passes.records[keep].spp <= at &&
-         (passes.records[keep].spp < at || planned > at))
-    keep++;
-  if (at == 0) {
-    keep = 0;
-  } else if (planned <= at) {
-    planned = at; /* rendered but not analysed: analyse it again */
-  }
-  if (!rc && at > 0) rc = cv_pass_loop_restore(j->loop, passes.records, keep, planned, err);
-  free(passes.records);
-  if (!rc) {
-    j->history = keep ? malloc(keep * sizeof *j->history) : NULL;
-    if (keep && !j->history) rc = cv_error_set(err, CV_ENOMEM, NULL, 0, "out of memory");
-    const cv_pass_record *h;
-    cv_pass_loop_history(j->loop, &h);
-    if (j->history) memcpy(j->history, h, keep * sizeof *h);
-    j->num_history = keep;
-  }
-  uint32_t begin;
-  if (!rc) (void)cv_pass_loop_next(j->loop, &begin, &j->planned_end);
-  j->spec.farm.id = j->id;
-  j->spec.farm.spp = j->planned_end;
-  j->spec.farm.scene_options = options;
-  uint64_t farm_id;
-  if (!rc)
-    rc = frame ? cv_farm_resume_job(js->cfg.farm, &j->spec.farm, frame, &farm_id, err)
-               : cv_farm_add_job(js->cfg.farm, &j->spec.farm, &farm_id, err);
-  else
-    cv_merge_free(frame);
-  j->spec.farm.scene_options = NULL;
-  if (rc) {
-    drop_new_job(j);
-    return rc;
-  }
-  js->jobs[js->num_jobs++] = j;
-  j->spp_merged = j->resumed_spp = at;
-  j->run_started = j->pass_started = cv__monotonic_seconds();
-  j->state = at ? JOB_RUNNING : JOB_QUEUED;
-  cv__daemon_log("job %" PRIu64
-                 ": resumed from its checkpoint at %u spp (%zu passes analysed), "
-                 "rendering to %u",
-                 j->id, at, keep, j->planned_end);
-  if (at >= j->planned_end) queue_analysis(js, j, cv_farm_job_frame(js->cfg.farm, j->id));
-  store_job_logged(js, j);
-  return CV_OK;
-}
-
-/* A finished job of an earlier run, for the API: its row and passes, no
- * pass loop and nothing in the farm. */
-static int load_finished(cv_jobs *js, const stored_job *sj, cv_error *err) {
-  int rc = reserve_job(js, err);
-  if (rc) return rc;
-  job *j = calloc(1, sizeof *j);
-  if (!j) return cv_error_set(err, CV_ENOMEM, NULL, 0, "out of memory");
-  j->id = sj->id;
-  cv_error perr = {0};
-  if (cv_job_spec_parse(sj->spec_json, strlen(sj->spec_json), &j->spec, &perr))
-    snprintf(j->spec.scene, sizeof j->spec.scene, "?");
-  j->state = strcmp(sj->state, "done") == 0        ? JOB_DONE
-             : strcmp(sj->state, "cancelled") == 0 ? JOB_CANCELLED
-                                                   : JOB_FAILED;
-  for (int r = CV_STOP_GOAL_MET; r <= CV_STOP_CANCELLED; r++)
-    if (sj->stop_reason && strcmp(sj->stop_reason, cv_stop_reason_name((cv_stop_reason)r)) == 0)
-      j->stop = (cv_stop_reason)r;
-  if (sj->error) snprintf(j->error, sizeof j->error, "%s", sj->error);
-  j->spp_merged = sj->spp_done;
-  j->planned_end = sj->planned_end;
-  j->created_ms = sj->created_ms;
-  j->finished_ms = sj->finished_ms;
-  snprintf(j->dir, sizeof j->dir, "%s/jobs/%" PRIu64, js->state_dir, j->id);
-  stored_passes passes = {0};
-  rc = cv_store_passes_each(js->cfg.store, j->id, collect_pass, &passes, err);
-  j->history = passes.records;
-  j->num_history = passes.count;
-  char path[4400];
-  struct stat st;
-  job_path(j, "result.exr", path, sizeof path);
-  j->has_result = j->state == JOB_DONE && stat(path, &st) == 0;
-  job_path(j, "preview.png", path, sizeof path);
-  j->has_preview = stat(path, &st) == 0;
-  js->jobs[js->num_jobs++] = j;
-  return rc;
-}
-
-int cv_jobs_resume(cv_jobs *js, size_t *resumed, cv_error *err) {
-  *resumed = 0;
-  int rc = cv_store_scenes_each(js->cfg.store, register_stored_scene, js, err);
-  stored_jobs list = {0};
-  if (!rc) rc = cv_store_jobs_each(js->cfg.store, 0, collect_job, &list, err);
-  for (size_t i = 0; !rc && i < list.count; i++) {
-    const char *state = list.items[i].state;
-    if (strcmp(state, "done") == 0 || strcmp(state, "cancelled") == 0 ||
-        strcmp(state, "failed") == 0) {
-      rc = load_finished(js, &list.items[i], err);
-      continue;
-    }
-    cv_error jerr = {0};
-    char buf[CV_ERROR_MESSAGE_MAX + 300];
-    if (resume_one(js, &list.items[i], &jerr) == CV_OK) {
-      (*resumed)++;
-      continue;
-    }
-    /* Not resumable (its scene is gone, its spec no longer valid): it
-     * ends as failed with the reason, and the others go on. */
-    cv_store_job row = {.id = list.items[i].id,
-                        .state = "failed",
-                        .error = cv_error_format(&jerr, buf, sizeof buf),
-                        .created_ms = list.items[i].created_ms,
-                        .finished_ms = wall_ms()};
-    cv__daemon_log("job %" PRIu64 " cannot resume: %s", row.id, row.error);
-    rc = cv_store_job_update(js->cfg.store, &row, err);
-    snprintf(list.items[i].state, sizeof list.items[i].state, "failed");
-    free(list.items[i].error);
-    list.items[i].error = strdup(row.error);
-    if (!rc) rc = load_finished(js, &list.items[i], err);
-  }
-  for (size_t i = 0; i < list.count; i++) {
-    free(list.items[i].spec_json);
-    free(list.items[i].stop_reason);
-    free(list.items[i].error);
-  }
-  free(list.items);
-  return rc;
 }
 
 /* ---- the loop ---- */
@@ -837,7 +550,7 @@ static void apply_analysis(cv_jobs *js, job *j) {
   } else {
     j->state = j->stop == CV_STOP_CANCELLED ? JOB_CANCELLED : JOB_DONE;
     j->has_result = j->state == JOB_DONE;
-    j->finished_ms = wall_ms();
+    j->finished_ms = cv__wall_ms();
   }
   /* The pass and the decision together: a restart sees both or neither. */
   pass_row row = {js, j, (uint32_t)n, &h[n - 1]};
@@ -872,153 +585,18 @@ void cv_jobs_poll(cv_jobs *js, uint64_t now_ms) {
 int cv_jobs_cancel(cv_jobs *js, uint64_t id, cv_unit *leased, size_t max, size_t *count,
                    cv_error *err) {
   *count = 0;
-  job *j = find_job(js, id);
+  job *j = cv__job_find(js, id);
   if (!j) return cv_error_set(err, CV_ENOTFOUND, "job", 0, "no job %" PRIu64, id);
-  if (finished(j))
+  if (cv__job_finished(j))
     return cv_error_set(err, CV_EINVAL, "job", 0, "job %" PRIu64 " is %s already", id,
-                        state_names[j->state]);
+                        cv__job_state_names[j->state]);
   cv_pass_loop_cancel(j->loop);
   if (j->state == JOB_ANALYSING) return CV_OK; /* it stops when the analysis ends */
   int rc = cv_farm_cancel_job(js->cfg.farm, id, leased, max, count, err);
   if (rc) return rc;
   j->state = JOB_CANCELLED;
   j->stop = CV_STOP_CANCELLED;
-  j->finished_ms = wall_ms();
-  store_job_logged(js, j);
+  j->finished_ms = cv__wall_ms();
+  cv__job_store_logged(js, j);
   return CV_OK;
-}
-
-/* ---- reading ---- */
-
-static json_t *number_or_null(double v) { return isfinite(v) ? json_real(v) : json_null(); }
-
-json_t *cv_jobs_json(const cv_jobs *js, uint64_t id, int with_passes) {
-  const job *j = find_job(js, id);
-  if (!j) return NULL;
-  char goal[256];
-  cv_goal_format(&j->spec.goal, goal, sizeof goal);
-  cv_farm_job_status st = {0};
-  int in_farm = cv_farm_job_status_get(js->cfg.farm, id, &st) == CV_OK;
-  uint32_t spp = in_farm ? st.spp_merged : j->spp_merged;
-  /* Samples per pixel per second over this process' run of the job. */
-  double elapsed = cv__monotonic_seconds() - j->run_started;
-  double rate = finished(j) || !(elapsed > 0.0) ? 0.0 : (double)(spp - j->resumed_spp) / elapsed;
-  const cv_pass_record *last = j->num_history ? &j->history[j->num_history - 1] : NULL;
-  uint32_t target = j->planned_end;
-  if (j->spec.goal.metric != CV_GOAL_SPP && last && last->predicted_spp > target)
-    target = last->predicted_spp;
-  if (j->spec.goal.max_spp && target > j->spec.goal.max_spp) target = j->spec.goal.max_spp;
-  double progress = finished(j) ? 1.0 : target ? (double)spp / (double)target : 0.0;
-  json_t *o = json_object();
-  json_object_set_new(o, "id", json_integer((json_int_t)id));
-  json_object_set_new(o, "state", json_string(state_names[j->state]));
-  json_object_set_new(o, "scene", json_string(j->spec.scene));
-  json_object_set_new(o, "goal", json_string(goal));
-  json_object_set_new(o, "width", json_integer(j->spec.farm.width));
-  json_object_set_new(o, "height", json_integer(j->spec.farm.height));
-  json_object_set_new(o, "priority", json_integer(j->spec.farm.priority));
-  json_object_set_new(o, "spp_done", json_integer(spp));
-  json_object_set_new(o, "spp_target", json_integer(target));
-  json_object_set_new(o, "pass_end", json_integer(j->planned_end));
-  json_object_set_new(o, "progress", json_real(progress > 1.0 ? 1.0 : progress));
-  json_object_set_new(o, "samples_per_second",
-                      json_real(rate * j->spec.farm.width * (double)j->spec.farm.height));
-  json_object_set_new(
-      o, "eta_seconds",
-      rate > 0.0 && target > spp ? json_real((double)(target - spp) / rate) : json_null());
-  json_object_set_new(
-      o, "stop_reason",
-      j->stop != CV_STOP_RUNNING ? json_string(cv_stop_reason_name(j->stop)) : json_null());
-  json_object_set_new(o, "error", j->error[0] ? json_string(j->error) : json_null());
-  json_object_set_new(o, "units_merged", json_integer((json_int_t)st.units_merged));
-  json_object_set_new(o, "duplicates", json_integer((json_int_t)st.duplicates));
-  json_object_set_new(o, "reassigned", json_integer((json_int_t)st.reassigned));
-  json_object_set_new(o, "created_ms", json_integer(j->created_ms));
-  json_object_set_new(o, "finished_ms",
-                      j->finished_ms ? json_integer(j->finished_ms) : json_null());
-  if (last) {
-    json_t *e = json_object();
-    json_object_set_new(e, "spp", json_integer(last->spp));
-    json_object_set_new(e, "relmse", number_or_null(last->relmse));
-    json_object_set_new(e, "relmse_se", number_or_null(last->relmse_se));
-    json_object_set_new(e, "p95", number_or_null(last->p95));
-    json_object_set_new(e, "p99", number_or_null(last->p99));
-    json_object_set_new(e, "goal_value", number_or_null(last->goal_value));
-    json_object_set_new(e, "goal_se", number_or_null(last->goal_se));
-    json_object_set_new(o, "estimate", e);
-  } else {
-    json_object_set_new(o, "estimate", json_null());
-  }
-  char url[128];
-  json_t *outputs = json_object();
-  snprintf(url, sizeof url, "/api/jobs/%" PRIu64 "/result.exr", id);
-  if (j->has_result) json_object_set_new(outputs, "result", json_string(url));
-  snprintf(url, sizeof url, "/api/jobs/%" PRIu64 "/preview.png", id);
-  if (j->has_preview) json_object_set_new(outputs, "preview", json_string(url));
-  json_object_set_new(o, "outputs", outputs);
-  if (with_passes) {
-    json_t *passes = json_array();
-    for (size_t i = 0; i < j->num_history; i++)
-      json_array_append_new(passes, cv_report_pass(&j->history[i]));
-    json_object_set_new(o, "passes", passes);
-    json_object_set_new(o, "spec", cv_job_spec_to_json(&j->spec));
-  }
-  return o;
-}
-
-size_t cv_jobs_ids(const cv_jobs *js, uint64_t *ids, size_t max) {
-  for (size_t i = 0; i < js->num_jobs && i < max; i++) ids[i] = js->jobs[i]->id;
-  return js->num_jobs;
-}
-
-const char *cv_jobs_output(const cv_jobs *js, uint64_t id, const char *kind, char *why,
-                           size_t why_size) {
-  static __thread char path[4400];
-  const job *j = find_job(js, id);
-  if (!j) {
-    snprintf(why, why_size, "no job %" PRIu64, id);
-    return NULL;
-  }
-  int exr = strcmp(kind, "exr") == 0;
-  if (exr ? !j->has_result : !j->has_preview) {
-    snprintf(why, why_size, "job %" PRIu64 " is %s: %s", id, state_names[j->state],
-             exr ? "its result is written when it is done"
-                 : "the preview comes with its first analysed pass");
-    return NULL;
-  }
-  job_path(j, exr ? "result.exr" : "preview.png", path, sizeof path);
-  return path;
-}
-
-uint64_t cv_jobs_find_unfinished(const cv_jobs *js, const cv_job_spec *spec) {
-  json_t *want = cv_job_spec_to_json(spec);
-  uint64_t found = 0;
-  for (size_t i = 0; want && !found && i < js->num_jobs; i++) {
-    const job *j = js->jobs[i];
-    if (finished(j)) continue;
-    json_t *have = cv_job_spec_to_json(&j->spec);
-    if (have && json_equal(have, want)) found = j->id;
-    json_decref(have);
-  }
-  json_decref(want);
-  return found;
-}
-
-int cv_jobs_active(const cv_jobs *js, uint64_t id) {
-  const job *j = find_job(js, id);
-  return j && !finished(j);
-}
-
-void cv_jobs_get_totals(const cv_jobs *js, cv_jobs_totals *out) {
-  memset(out, 0, sizeof *out);
-  out->jobs = js->num_jobs;
-  for (size_t i = 0; i < js->num_jobs; i++) {
-    const job *j = js->jobs[i];
-    out->active += !finished(j);
-    out->done += j->state == JOB_DONE;
-    out->failed += j->state == JOB_FAILED;
-    out->cancelled += j->state == JOB_CANCELLED;
-  }
-  out->passes_analysed = js->passes_analysed;
-  out->units_recorded = js->units_recorded;
 }
