@@ -96,7 +96,11 @@ static void flush_units(cv_jobs *js, uint64_t now_ms) {
 static void fail_job(cv_jobs *js, job *j, const char *why) {
   j->state = JOB_FAILED;
   j->finished_ms = cv__wall_ms();
-  snprintf(j->error, sizeof j->error, "%s", why);
+  /* Cut to the field: the reason comes from further down (a worker, the
+   * analysis) and may be longer. */
+  size_t n = strnlen(why, sizeof j->error - 1);
+  memcpy(j->error, why, n);
+  j->error[n] = '\0';
   cv__daemon_log("job %" PRIu64 " failed: %s", j->id, why);
   cv__job_store_logged(js, j);
 }
