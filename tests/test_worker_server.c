@@ -139,7 +139,22 @@ static uint32_t handshake(int fd, const cv_auth_key *k, cv_wire_reader *r, cv_wi
 static int good_fd;
 static cv_wire_reader good_reader;
 
-/* Returns the unit it got, which it holds (heartbeated). */
+/* Every unit the good worker was given. It heartbeats them all, as a real
+ * worker does: an older unit left to expire would go back to the queue and,
+ * being lower, be handed out before the unit a test is watching. */
+static uint64_t good_held[CV_WIRE_MAX_HEARTBEAT_UNITS];
+static size_t good_held_count;
+
+static void heartbeat_good_worker(void) {
+  static cv_wire_msg hb;
+  memset(&hb, 0, sizeof hb);
+  hb.type = CV_MSG_HEARTBEAT;
+  hb.u.heartbeat.count = (uint32_t)good_held_count;
+  memcpy(hb.u.heartbeat.unit_ids, good_held, good_held_count * sizeof good_held[0]);
+  send_msg(good_fd, &hb);
+}
+
+/* Returns the unit it got, which it holds (heartbeated with the others). */
 static uint64_t good_worker_still_served(void) {
   static cv_wire_msg m;
   memset(&m, 0, sizeof m);
@@ -147,13 +162,9 @@ static uint64_t good_worker_still_served(void) {
   m.u.request_slots = 1;
   send_msg(good_fd, &m);
   ASSERT_EQ(recv_msg(good_fd, &good_reader, &m), (uint32_t)CV_MSG_UNIT_ASSIGN);
-  /* Heartbeat it so it is not dropped as silent. */
-  static cv_wire_msg hb;
-  memset(&hb, 0, sizeof hb);
-  hb.type = CV_MSG_HEARTBEAT;
-  hb.u.heartbeat.count = 1;
-  hb.u.heartbeat.unit_ids[0] = m.u.assign.unit_id;
-  send_msg(good_fd, &hb);
+  ASSERT_TRUE(good_held_count < CV_WIRE_MAX_HEARTBEAT_UNITS);
+  good_held[good_held_count++] = m.u.assign.unit_id;
+  heartbeat_good_worker();
   return m.u.assign.unit_id;
 }
 
@@ -395,12 +406,7 @@ static void test_job_fails(const cv_farm_job_spec *spec) {
     ASSERT_EQ(m.u.assign.unit_id, first); /* straight back to the next request */
     ASSERT_EQ(failed_calls, 0);
     snprintf(why, sizeof why, "unit %llu: render failed (%d)", (unsigned long long)first, i);
-    static cv_wire_msg hb; /* the good worker keeps its unit meanwhile */
-    memset(&hb, 0, sizeof hb);
-    hb.type = CV_MSG_HEARTBEAT;
-    hb.u.heartbeat.count = 1;
-    hb.u.heartbeat.unit_ids[0] = held;
-    send_msg(good_fd, &hb);
+    heartbeat_good_worker(); /* it keeps its units meanwhile */
     send_unit_failed(fd, first, why);
   }
   ASSERT_EQ(failed_calls, 1);
