@@ -93,7 +93,13 @@ typedef struct cv_unit cv_unit;
 typedef void (*cv_farm_unit_cb)(void *user, const cv_unit *unit, uint64_t worker_id);
 void cv_farm_on_unit(cv_farm *f, cv_farm_unit_cb cb, void *user);
 
-/* Up to max units for the worker, as the UNIT_ASSIGN messages to send. */
+/* A worker is connected (authenticated): it counts among those who could
+ * render a job until cv_farm_worker_lost. Asking for units joins too.
+ * Returns 0, CV_EINVAL for id 0, CV_ENOMEM. */
+int cv_farm_worker_joined(cv_farm *f, uint64_t worker_id);
+
+/* Up to max units for the worker, as the UNIT_ASSIGN messages to send
+ * (none of a job that excludes it, see CV_FARM_WORKER_STRIKES). */
 size_t cv_farm_next(cv_farm *f, uint64_t worker_id, uint64_t now_ms, cv_msg_unit_assign *out,
                     size_t max);
 
@@ -103,8 +109,12 @@ void cv_farm_heartbeat(cv_farm *f, uint64_t worker_id, const uint64_t *unit_ids,
 /* Hands out again the units whose lease ran out; returns how many. */
 size_t cv_farm_expire(cv_farm *f, uint64_t now_ms);
 
-/* The worker's connection is gone: its units go back to pending. */
-void cv_farm_worker_lost(cv_farm *f, uint64_t worker_id);
+/* The worker's connection is gone: its units go back to pending. A job
+ * that it was the last live worker able to render fails (as in
+ * cv_farm_unit_failed); the units other workers held of such jobs come back
+ * in leased[0..max) for UNIT_CANCEL. Returns how many there were (possibly
+ * > max). */
+size_t cv_farm_worker_lost(cv_farm *f, uint64_t worker_id, cv_unit *leased, size_t max);
 
 /* A UNIT_RESULT from the worker. A result that does not match its unit's
  * tile and sample range, or whose pixels are bad, is a protocol error
@@ -115,41 +125,46 @@ void cv_farm_worker_lost(cv_farm *f, uint64_t worker_id);
 int cv_farm_result(cv_farm *f, uint64_t worker_id, const cv_msg_unit_result *r, int *merged,
                    uint64_t *cancel_holder, cv_error *err);
 
-/* A job fails at this many unit failures (UNIT_FAILED from its workers,
- * over its life): one can be a worker's own trouble, a few mean no worker
- * can render the job (a scene that does not load, a camera refused). */
-#define CV_FARM_MAX_UNIT_FAILURES 3
+/* A worker that fails this many units of a job in a row (UNIT_FAILED, no
+ * merged result of its own between) gets no more units of it: one failure
+ * can be the worker's trouble of the moment, a few in a row mean it cannot
+ * render that job (a scene too big for its memory, a driver, a missing
+ * file), while other workers may. */
+#define CV_FARM_WORKER_STRIKES 3
 
 /* A UNIT_FAILED from the worker: the unit goes back to pending at once (to
- * the next request) and counts against its job; at CV_FARM_MAX_UNIT_FAILURES
- * the job fails: it is taken out of the scheduler like a cancelled one (no
- * more units, late results dropped), its status says failed with this
- * message (borrowed, copied; if empty, code's name), the job-failed callback
- * is called, and the units of the job that other workers (or this one)
- * still held come back in leased[0..max) for UNIT_CANCEL, *count saying how
- * many there were (possibly > max; 0 while the job goes on). Returns 0,
- * or CV_ENOTFOUND (with err) when the worker does not hold the unit -- a
- * late report (the lease expired, the unit is done, the job cancelled or
- * failed), to be ignored; nothing changes then. */
+ * the next request) and is a strike of the worker on its job. The job
+ * fails when no live worker is left that could render it (each has
+ * CV_FARM_WORKER_STRIKES): a scene that does not load, a camera refused,
+ * fails after that many reports from each worker. It is then taken out of
+ * the scheduler like a cancelled one (no more units, late results dropped),
+ * its status says failed with this message (borrowed, copied; if empty,
+ * code's name), the job-failed callback is called, and the units of the
+ * job that workers still held come back in leased[0..max) for UNIT_CANCEL,
+ * *count saying how many there were (possibly > max; 0 while the job goes
+ * on). Returns 0, or CV_ENOTFOUND (with err) when the worker does not hold
+ * the unit -- a late report (the lease expired, the unit is done, the job
+ * cancelled or failed), to be ignored; nothing changes then. */
 int cv_farm_unit_failed(cv_farm *f, uint64_t worker_id, uint64_t unit_id, int code,
                         const char *message, cv_unit *leased, size_t max, size_t *count,
                         cv_error *err);
 
-/* Called once when a job fails (cv_farm_unit_failed), after the farm has
- * taken it out of the scheduler; message is borrowed for the call (the last
- * unit failure's). */
+/* Called once when a job fails (cv_farm_unit_failed, cv_farm_worker_lost),
+ * after the farm has taken it out of the scheduler; message is borrowed for
+ * the call (the last unit failure's). */
 typedef void (*cv_farm_job_failed_cb)(void *user, uint64_t job_id, const char *message);
 void cv_farm_on_job_failed(cv_farm *f, cv_farm_job_failed_cb cb, void *user);
 
 typedef struct cv_farm_job_status {
   int done;            /* every sample merged */
   int cancelled;       /* cv_farm_cancel_job: no more units are handed out */
-  int failed;          /* CV_FARM_MAX_UNIT_FAILURES units failed: ended as if cancelled */
+  int failed;          /* no live worker could render it: ended as if cancelled */
   uint32_t spp;        /* the job's sample count */
   uint32_t spp_merged; /* every pixel has at least this many */
   uint32_t pass;       /* 1-based */
   uint64_t units_merged, duplicates, reassigned;
-  uint32_t unit_failures; /* UNIT_FAILED reports counted against it */
+  uint32_t unit_failures; /* UNIT_FAILED reports counted against it, over its life */
+  uint32_t workers_excluded; /* workers given no more of its units (CV_FARM_WORKER_STRIKES) */
   /* Why it failed (the message of the unit failure that failed it), "" if
    * it has not. */
   char error[CV_WIRE_TEXT_MAX + 1];

@@ -87,11 +87,17 @@ int cv_scheduler_start_pass(cv_scheduler *s, uint64_t job_id, uint32_t spp_begin
 
 /* Leases up to max pending units to worker_id (nonzero) until now_ms +
  * lease_ms, writing them to out (caller-owned, max entries): from the
- * highest-priority job with pending units, round-robin unit by unit among
- * jobs of equal priority, lowest unit id first within a job. Returns how
+ * highest-priority job with pending units that does not exclude the
+ * worker (cv_scheduler_exclude), round-robin unit by unit among jobs of
+ * equal priority, lowest unit id first within a job. Returns how
  * many (fewer also if memory runs out). */
 size_t cv_scheduler_next(cv_scheduler *s, uint64_t worker_id, uint64_t now_ms, cv_unit *out,
                          size_t max);
+
+/* Hands worker_id no more units of job_id (it could not render them; its
+ * units held now stay leased until they come back). Returns 0 (also if it
+ * was excluded already), CV_ENOTFOUND for an unknown job, CV_ENOMEM. */
+int cv_scheduler_exclude(cv_scheduler *s, uint64_t job_id, uint64_t worker_id, cv_error *err);
 
 /* Renews until now_ms + lease_ms the leases of those of unit_ids (borrowed,
  * count entries) that worker_id holds; the others are ignored. */

@@ -1,6 +1,7 @@
 /* farm.c: jobs, scenes and results for the worker connections (cv_farm.h). */
 #include "cv_farm.h"
 
+#include "cv_array.h"
 #include "cv_merge.h"
 #include "cv_scheduler.h"
 #include "cv_tar.h"
@@ -27,8 +28,17 @@ typedef struct job {
   uint32_t pass, pass_end; /* current pass (1-based) ends at pass_end samples */
   int done, cancelled, failed;
   uint32_t unit_failures;
-  char error[CV_WIRE_TEXT_MAX + 1]; /* set when it fails */
+  char last_failure[CV_WIRE_TEXT_MAX + 1]; /* the latest UNIT_FAILED's message */
+  char error[CV_WIRE_TEXT_MAX + 1];        /* set when it fails */
   uint64_t units_merged;
+  /* Workers' failures in a row on this job (a merged result of theirs
+   * clears it); at CV_FARM_WORKER_STRIKES the worker is excluded from it.
+   * Only workers that have failed it are here: a handful. */
+  struct strike {
+    uint64_t worker_id;
+    uint32_t count;
+  } *strikes;
+  size_t num_strikes, strikes_cap;
 } job;
 
 struct cv_farm {
@@ -44,6 +54,10 @@ struct cv_farm {
   void *on_unit_user;
   cv_farm_job_failed_cb on_job_failed;
   void *on_job_failed_user;
+  /* Workers connected (cv_farm_worker_joined, or seen asking for units)
+   * and not lost: who could still render a job. */
+  uint64_t *live;
+  size_t num_live, live_cap;
 };
 
 void cv_farm_on_unit(cv_farm *f, cv_farm_unit_cb cb, void *user) {
@@ -79,7 +93,11 @@ int cv_farm_new(uint32_t lease_ms, cv_farm **out, cv_error *err) {
 void cv_farm_free(cv_farm *f) {
   if (!f) return;
   for (size_t i = 0; i < f->num_scenes; i++) free(f->scenes[i].path);
-  for (size_t i = 0; i < f->num_jobs; i++) cv_merge_free(f->jobs[i].merge);
+  for (size_t i = 0; i < f->num_jobs; i++) {
+    cv_merge_free(f->jobs[i].merge);
+    free(f->jobs[i].strikes);
+  }
+  free(f->live);
   free(f->scenes);
   free(f->jobs);
   cv_scheduler_free(f->sched);
@@ -286,6 +304,9 @@ size_t cv_farm_next(cv_farm *f, uint64_t worker_id, uint64_t now_ms, cv_msg_unit
   enum { BATCH = 64 };
   cv_unit units[BATCH];
   if (max > BATCH) max = BATCH;
+  /* A worker the farm cannot count among the live gets no units: it could
+   * not be told apart from one that has gone when a job needs a renderer. */
+  if (cv_farm_worker_joined(f, worker_id)) return 0;
   size_t n = cv_scheduler_next(f->sched, worker_id, now_ms, units, max);
   for (size_t i = 0; i < n; i++) {
     const job *j = find_job(f, units[i].job_id);
@@ -321,8 +342,76 @@ void cv_farm_heartbeat(cv_farm *f, uint64_t worker_id, const uint64_t *unit_ids,
 
 size_t cv_farm_expire(cv_farm *f, uint64_t now_ms) { return cv_scheduler_expire(f->sched, now_ms); }
 
-void cv_farm_worker_lost(cv_farm *f, uint64_t worker_id) {
+/* ---- workers, and jobs no one can render ---- */
+
+static size_t live_index(const cv_farm *f, uint64_t worker_id) {
+  for (size_t i = 0; i < f->num_live; i++)
+    if (f->live[i] == worker_id) return i;
+  return f->num_live;
+}
+
+int cv_farm_worker_joined(cv_farm *f, uint64_t worker_id) {
+  if (worker_id == 0) return CV_EINVAL;
+  if (live_index(f, worker_id) < f->num_live) return CV_OK;
+  if (cv_array_reserve((void **)&f->live, &f->live_cap, f->num_live + 1, sizeof *f->live))
+    return CV_ENOMEM;
+  f->live[f->num_live++] = worker_id;
+  return CV_OK;
+}
+
+static struct strike *strike_of(job *j, uint64_t worker_id) {
+  for (size_t i = 0; i < j->num_strikes; i++)
+    if (j->strikes[i].worker_id == worker_id) return &j->strikes[i];
+  return NULL;
+}
+
+static int is_excluded(job *j, uint64_t worker_id) {
+  const struct strike *st = strike_of(j, worker_id);
+  return st && st->count >= CV_FARM_WORKER_STRIKES;
+}
+
+/* 1 when a live worker may still render the job; with none live at all
+ * the job waits for one to come, so that also counts as 1. */
+static int has_renderer(const cv_farm *f, job *j) {
+  if (f->num_live == 0) return 1;
+  for (size_t i = 0; i < f->num_live; i++)
+    if (!is_excluded(j, f->live[i])) return 1;
+  return 0;
+}
+
+static int is_active(const job *j) { return !j->done && !j->cancelled && !j->failed; }
+
+/* Ends the job as failed with message: out of the scheduler, its held
+ * units in leased[0..max) for UNIT_CANCEL (*count: how many there were),
+ * then the callback. */
+static void fail_job(cv_farm *f, job *j, const char *message, cv_unit *leased, size_t max,
+                     size_t *count) {
+  *count = cv_scheduler_cancel_job(f->sched, j->id, leased, max);
+  j->failed = 1;
+  snprintf(j->error, sizeof j->error, "%s", message);
+  /* Copies: the callback may add jobs, which moves f->jobs. */
+  uint64_t id = j->id;
+  char text[sizeof j->error];
+  memcpy(text, j->error, sizeof text);
+  if (f->on_job_failed) f->on_job_failed(f->on_job_failed_user, id, text);
+}
+
+size_t cv_farm_worker_lost(cv_farm *f, uint64_t worker_id, cv_unit *leased, size_t max) {
   (void)cv_scheduler_worker_lost(f->sched, worker_id);
+  size_t at = live_index(f, worker_id);
+  if (at == f->num_live) return 0;
+  f->live[at] = f->live[--f->num_live];
+  /* The last worker that could render a job may be the one gone. */
+  size_t told = 0, count = 0;
+  for (size_t i = 0; i < f->num_jobs; i++) {
+    job *j = &f->jobs[i];
+    if (!is_active(j) || j->num_strikes == 0 || has_renderer(f, j)) continue;
+    size_t n;
+    fail_job(f, j, j->last_failure, leased + told, max - told, &n);
+    count += n;
+    told += n < max - told ? n : max - told;
+  }
+  return count;
 }
 
 int cv_farm_result(cv_farm *f, uint64_t worker_id, const cv_msg_unit_result *r, int *merged,
@@ -371,6 +460,10 @@ int cv_farm_result(cv_farm *f, uint64_t worker_id, const cv_msg_unit_result *r, 
   if (rc) return rc;
   j->units_merged++;
   *merged = 1;
+  /* It renders this job after all: its failures so far were its own trouble
+   * of the moment. Once excluded it stays so (until it reconnects). */
+  struct strike *st = strike_of(j, worker_id);
+  if (st && st->count < CV_FARM_WORKER_STRIKES) *st = j->strikes[--j->num_strikes];
   if (f->on_unit) f->on_unit(f->on_unit_user, &u, worker_id);
   if (holder && holder != worker_id) *cancel_holder = holder;
   if (cv_scheduler_pass_done(f->sched, j->id)) {
@@ -393,20 +486,27 @@ int cv_farm_unit_failed(cv_farm *f, uint64_t worker_id, uint64_t unit_id, int co
    * another worker (who may well render it), and a job that failed or was
    * cancelled has left the scheduler, so its late reports land here too. */
   if (cv_scheduler_unit(f->sched, unit_id, &u) != CV_OK || !(j = find_job(f, u.job_id)) ||
-      cv_scheduler_release(f->sched, unit_id, worker_id) != CV_OK)
+      cv_scheduler_holder(f->sched, unit_id) != worker_id)
     return cv_error_set(err, CV_ENOTFOUND, "UNIT_FAILED", 0,
                         "unit %llu is not held by worker %llu (a late report)",
                         (unsigned long long)unit_id, (unsigned long long)worker_id);
+  struct strike *st = strike_of(j, worker_id);
+  if (!st) {
+    if (cv_array_reserve((void **)&j->strikes, &j->strikes_cap, j->num_strikes + 1,
+                         sizeof *j->strikes))
+      return cv_error_set(err, CV_ENOMEM, "farm", 0, "out of memory");
+    st = &j->strikes[j->num_strikes++];
+    *st = (struct strike){worker_id, 0};
+  }
+  (void)cv_scheduler_release(f->sched, unit_id, worker_id);
   j->unit_failures++;
-  if (j->unit_failures < CV_FARM_MAX_UNIT_FAILURES) return CV_OK;
-  *count = cv_scheduler_cancel_job(f->sched, j->id, leased, max);
-  j->failed = 1;
-  snprintf(j->error, sizeof j->error, "%s", message && *message ? message : cv_strerror(code));
-  /* Copies: the callback may add jobs, which moves f->jobs. */
-  uint64_t id = j->id;
-  char text[sizeof j->error];
-  memcpy(text, j->error, sizeof text);
-  if (f->on_job_failed) f->on_job_failed(f->on_job_failed_user, id, text);
+  snprintf(j->last_failure, sizeof j->last_failure, "%s",
+           message && *message ? message : cv_strerror(code));
+  /* Out of memory here leaves the worker served: it fails again, and the
+   * job's fate below already counts it out. */
+  if (++st->count == CV_FARM_WORKER_STRIKES)
+    (void)cv_scheduler_exclude(f->sched, j->id, worker_id, NULL);
+  if (!has_renderer(f, j)) fail_job(f, j, j->last_failure, leased, max, count);
   return CV_OK;
 }
 
@@ -438,6 +538,9 @@ int cv_farm_job_status_get(const cv_farm *f, uint64_t job_id, cv_farm_job_status
   out->failed = j->failed;
   snprintf(out->error, sizeof out->error, "%s", j->error);
   out->unit_failures = j->unit_failures;
+  out->workers_excluded = 0;
+  for (size_t i = 0; i < j->num_strikes; i++)
+    out->workers_excluded += j->strikes[i].count >= CV_FARM_WORKER_STRIKES;
   out->spp = j->spec.spp;
   out->spp_merged = cv_merge_frame_samples(j->merge);
   out->pass = j->pass;

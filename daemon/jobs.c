@@ -221,9 +221,10 @@ static void on_farm_pass(void *user, uint64_t job_id, uint32_t pass, uint32_t sp
   cv__job_store_logged(js, j);
 }
 
-/* Units of the job failed on CV_FARM_MAX_UNIT_FAILURES occasions (its
- * scene does not load on the workers, its camera is refused): the farm has
- * stopped it; it ends failed with the workers' reason. */
+/* No connected worker can render the job (each failed
+ * CV_FARM_WORKER_STRIKES of its units in a row: its scene does not load,
+ * its camera is refused): the farm has stopped it; it ends failed with the
+ * workers' reason. */
 static void on_farm_job_failed(void *user, uint64_t job_id, const char *message) {
   cv_jobs *js = user;
   job *j = cv__job_find(js, job_id);

@@ -13,6 +13,8 @@
  * sorted because ids only grow: a binary search. */
 #include "cv_scheduler.h"
 
+#include "cv_array.h"
+
 #include <stdlib.h>
 #include <string.h>
 
@@ -57,6 +59,10 @@ struct job {
   size_t pending, leased, done;
   uint64_t reassigned, duplicates;
   uint64_t served; /* tick of the last unit handed out: the round-robin among equals */
+  /* Workers that get none of its units (cv_scheduler_exclude): a handful at
+   * most, the workers that could not render it, so a scan serves. */
+  uint64_t *excluded;
+  size_t nexcluded, excluded_cap;
 };
 
 typedef struct id_range {
@@ -84,18 +90,6 @@ struct cv_scheduler {
   lease *leases; /* min-heap by deadline */
   size_t nleases, leases_cap;
 };
-
-/* Grows *p to hold at least need elements of size elem. */
-static int reserve(void **p, size_t *cap, size_t need, size_t elem) {
-  if (need <= *cap) return 0;
-  size_t c = *cap ? *cap : 8;
-  while (c < need) c *= 2;
-  void *q = realloc(*p, c * elem);
-  if (!q) return -1;
-  *p = q;
-  *cap = c;
-  return 0;
-}
 
 /* ---- lookups ---- */
 
@@ -300,6 +294,7 @@ static void job_free(job *j) {
   if (!j) return;
   free(j->units);
   free(j->requeue);
+  free(j->excluded);
   free(j);
 }
 
@@ -331,7 +326,7 @@ int cv_scheduler_add_job(cv_scheduler *s, uint64_t job_id, int priority, uint32_
   if (find_job(s, job_id, NULL))
     return cv_error_set(err, CV_EINVAL, NULL, 0, "job %llu: already scheduled",
                         (unsigned long long)job_id);
-  if (reserve((void **)&s->jobs, &s->jobs_cap, s->njobs + 1, sizeof *s->jobs) != 0)
+  if (cv_array_reserve((void **)&s->jobs, &s->jobs_cap, s->njobs + 1, sizeof *s->jobs) != 0)
     return cv_error_set(err, CV_ENOMEM, NULL, 0, "job %llu: out of memory",
                         (unsigned long long)job_id);
   job *j = calloc(1, sizeof *j);
@@ -377,7 +372,7 @@ int cv_scheduler_start_pass(cv_scheduler *s, uint64_t job_id, uint32_t spp_begin
   unit_state *units = calloc((size_t)n, sizeof *units);
   uint32_t *requeue = malloc((size_t)n * sizeof *requeue);
   if (!units || !requeue ||
-      reserve((void **)&s->ranges, &s->ranges_cap, s->nranges + 1, sizeof *s->ranges) != 0) {
+      cv_array_reserve((void **)&s->ranges, &s->ranges_cap, s->nranges + 1, sizeof *s->ranges) != 0) {
     free(units);
     free(requeue);
     return cv_error_set(err, CV_ENOMEM, NULL, 0, "job %llu: out of memory for %llu units", jid,
@@ -448,13 +443,20 @@ int cv_scheduler_job_stats_get(const cv_scheduler *s, uint64_t job_id,
 
 /* ---- leases ---- */
 
-/* The job to serve next: the highest priority with pending units, and among
- * those the one served longest ago (ties: the first added). O(J). */
-static job *pick_job(const cv_scheduler *s) {
+static int is_excluded(const job *j, uint64_t worker_id) {
+  for (size_t i = 0; i < j->nexcluded; i++)
+    if (j->excluded[i] == worker_id) return 1;
+  return 0;
+}
+
+/* The job to serve worker_id next: the highest priority with pending units
+ * that does not exclude it, and among those the one served longest ago
+ * (ties: the first added). O(J). */
+static job *pick_job(const cv_scheduler *s, uint64_t worker_id) {
   job *best = NULL;
   for (size_t i = 0; i < s->njobs; i++) {
     job *j = s->jobs[i];
-    if (j->pending == 0) continue;
+    if (j->pending == 0 || is_excluded(j, worker_id)) continue;
     if (!best || j->priority > best->priority ||
         (j->priority == best->priority && j->served < best->served))
       best = j;
@@ -462,22 +464,35 @@ static job *pick_job(const cv_scheduler *s) {
   return best;
 }
 
+int cv_scheduler_exclude(cv_scheduler *s, uint64_t job_id, uint64_t worker_id, cv_error *err) {
+  job *j = s ? find_job(s, job_id, NULL) : NULL;
+  if (!j || worker_id == 0)
+    return cv_error_set(err, CV_ENOTFOUND, NULL, 0, "scheduler: no job %llu to exclude from",
+                        (unsigned long long)job_id);
+  if (is_excluded(j, worker_id)) return CV_OK;
+  if (cv_array_reserve((void **)&j->excluded, &j->excluded_cap, j->nexcluded + 1, sizeof *j->excluded))
+    return cv_error_set(err, CV_ENOMEM, NULL, 0, "scheduler: out of memory");
+  j->excluded[j->nexcluded++] = worker_id;
+  return CV_OK;
+}
+
 size_t cv_scheduler_next(cv_scheduler *s, uint64_t worker_id, uint64_t now_ms, cv_unit *out,
                          size_t max) {
   if (!s || worker_id == 0 || !out || max == 0) return 0;
   size_t pending = 0;
-  for (size_t i = 0; i < s->njobs; i++) pending += s->jobs[i]->pending;
+  for (size_t i = 0; i < s->njobs; i++)
+    if (!is_excluded(s->jobs[i], worker_id)) pending += s->jobs[i]->pending;
   size_t k = max < pending ? max : pending;
   /* lease_pos and hold_pos are 32-bit. */
   if (k > UINT32_MAX - s->nleases) k = UINT32_MAX - s->nleases;
   if (k == 0) return 0;
   /* Reserve first, so nothing below can fail halfway. */
-  if (reserve((void **)&s->leases, &s->leases_cap, s->nleases + k, sizeof *s->leases) != 0)
+  if (cv_array_reserve((void **)&s->leases, &s->leases_cap, s->nleases + k, sizeof *s->leases) != 0)
     return 0;
   int found;
   size_t wi = find_worker(s, worker_id, &found);
   if (!found) {
-    if (reserve((void **)&s->workers, &s->workers_cap, s->nworkers + 1, sizeof *s->workers) != 0)
+    if (cv_array_reserve((void **)&s->workers, &s->workers_cap, s->nworkers + 1, sizeof *s->workers) != 0)
       return 0;
     unit_ref *held = malloc(k * sizeof *held);
     if (!held) return 0;
@@ -486,12 +501,12 @@ size_t cv_scheduler_next(cv_scheduler *s, uint64_t worker_id, uint64_t now_ms, c
     s->nworkers++;
   } else {
     worker *w = &s->workers[wi];
-    if (reserve((void **)&w->held, &w->cap, w->len + k, sizeof *w->held) != 0) return 0;
+    if (cv_array_reserve((void **)&w->held, &w->cap, w->len + k, sizeof *w->held) != 0) return 0;
   }
   worker *w = &s->workers[wi];
   uint64_t deadline = now_ms > UINT64_MAX - s->lease_ms ? UINT64_MAX : now_ms + s->lease_ms;
   for (size_t n = 0; n < k; n++) {
-    job *j = pick_job(s);
+    job *j = pick_job(s, worker_id);
     uint32_t idx = take_pending(j);
     unit_state *u = &j->units[idx];
     u->state = UNIT_LEASED;

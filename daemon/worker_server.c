@@ -273,22 +273,30 @@ static void stream_scene(conn *c) {
  * job that fails with it has its other units cancelled on their holders.
  * A report for a unit the worker no longer holds is a late one, crossed
  * with an expiry or a cancel: logged and ignored, the session goes on. */
+/* Units of a job that failed, for UNIT_CANCEL to their holders; more are
+ * cancelled too, just not told: their results drop. */
+static cv_unit failed_job_units[1024];
+#define FAILED_JOB_UNITS_MAX (sizeof failed_job_units / sizeof failed_job_units[0])
+
+static void cancel_failed_job_units(cv_worker_server *s, size_t count) {
+  if (count)
+    cv_worker_server_cancel_units(s, failed_job_units,
+                                  count < FAILED_JOB_UNITS_MAX ? count : FAILED_JOB_UNITS_MAX);
+}
+
 static void unit_failed(cv_worker_server *s, conn *c, const cv_msg_unit_failed *uf) {
-  static cv_unit leased[1024]; /* more are cancelled too, just not told: their results drop */
+  cv_unit *leased = failed_job_units;
   size_t count = 0;
   cv_error err = {0};
   if (cv_farm_unit_failed(s->farm, c->worker_id, uf->unit_id, uf->code, uf->message, leased,
-                          sizeof leased / sizeof leased[0], &count, &err)) {
+                          FAILED_JOB_UNITS_MAX, &count, &err)) {
     cv__daemon_log("worker %llu (%s): UNIT_FAILED ignored: %s", (unsigned long long)c->worker_id,
                    c->name, err.message);
     return;
   }
   cv__daemon_log("worker %llu (%s): unit %llu failed (%s): %s", (unsigned long long)c->worker_id,
                  c->name, (unsigned long long)uf->unit_id, cv_strerror(uf->code), uf->message);
-  if (count)
-    cv_worker_server_cancel_units(
-        s, leased,
-        count < sizeof leased / sizeof leased[0] ? count : sizeof leased / sizeof leased[0]);
+  cancel_failed_job_units(s, count);
 }
 
 static void handle(cv_worker_server *s, conn *c, const cv_wire_msg *m, uint64_t now) {
@@ -324,6 +332,10 @@ static void handle(cv_worker_server *s, conn *c, const cv_wire_msg *m, uint64_t 
       out.u.welcome.lease_ms = s->cfg.lease_ms;
       cv_auth_coordinator_mac(s->cfg.secret, c->server_nonce, c->client_nonce, out.u.welcome.mac);
       send_msg(c, &out);
+      if (cv_farm_worker_joined(s->farm, c->worker_id)) {
+        fail_conn(c, CV_ENOMEM, "the coordinator is out of memory");
+        return;
+      }
       c->state = READY;
       c->welcomed_ms = now;
       cv__daemon_log("worker %llu connected: %s (%s), %u cores", (unsigned long long)c->worker_id,
@@ -461,8 +473,11 @@ static void close_conn(cv_worker_server *s, size_t i) {
   conn *c = &s->conns[i];
   if (c->worker_id) {
     worker_event(s, c, 0, now_ms());
-    cv_farm_worker_lost(s->farm, c->worker_id);
-    cv__daemon_log("worker %llu (%s) disconnected", (unsigned long long)c->worker_id, c->name);
+    uint64_t gone = c->worker_id;
+    c->worker_id = 0; /* not among the holders told to cancel */
+    size_t count = cv_farm_worker_lost(s->farm, gone, failed_job_units, FAILED_JOB_UNITS_MAX);
+    cv__daemon_log("worker %llu (%s) disconnected", (unsigned long long)gone, c->name);
+    cancel_failed_job_units(s, count);
   }
   close(c->fd);
   if (c->scene) fclose(c->scene);

@@ -4,8 +4,9 @@
  * or 3 workers, with results out of order, duplicated, and with a worker
  * that vanishes (its units expire and go to others), the merged frame is
  * bit-identical. Results that do not match their unit are refused. A unit
- * a worker cannot render goes to another at once; a few such failures fail
- * the job, once, and drop its late results. */
+ * a worker cannot render goes to another at once; a worker that keeps
+ * failing is kept off the job; when no worker can render it the job fails,
+ * once, and drops its late results. */
 #include "cv_farm.h"
 #include "cv_merge.h"
 #include "cv_render.h"
@@ -164,6 +165,183 @@ static void on_job_failed(void *user, uint64_t job, const char *message) {
   snprintf(seen->message, sizeof seen->message, "%s", message);
 }
 
+/* The units to cancel that the last fail_one's report gave back. */
+static cv_unit fail_one_leased[16];
+
+/* Worker w takes one unit and reports it failed; returns the unit. */
+static cv_msg_unit_assign fail_one(cv_farm *f, uint64_t w, const char *why, size_t *count) {
+  cv_msg_unit_assign a;
+  ASSERT_EQ(cv_farm_next(f, w, 0, &a, 1), 1u);
+  ASSERT_OK(
+      cv_farm_unit_failed(f, w, a.unit_id, CV_EINVAL, why, fail_one_leased, 16, count, NULL));
+  return a;
+}
+
+/* Runs the job to the end with worker w alone. */
+static void finish_with(cv_farm *f, uint64_t job, uint64_t w) {
+  cv_farm_job_status st;
+  cv_msg_unit_assign b;
+  for (int round = 0; round < 1000; round++) {
+    ASSERT_OK(cv_farm_job_status_get(f, job, &st));
+    if (st.done) return;
+    while (cv_farm_next(f, w, 0, &b, 1) == 1) ASSERT_EQ(deliver(f, w, &b), 1);
+  }
+  CV_FAIL("job %llu did not finish", (unsigned long long)job);
+}
+
+static void assert_frame_is_reference(cv_farm *f, uint64_t job) {
+  uint64_t ref_job;
+  cv_farm *ref = run(1, 0, &ref_job);
+  ASSERT_TRUE(memcmp(cv_farm_job_frame(f, job)->pixels, cv_farm_job_frame(ref, ref_job)->pixels,
+                     (size_t)W * H * sizeof(cv_pixel_moments)) == 0);
+  cv_farm_free(ref);
+}
+
+/* One worker that cannot render a job is kept off it after
+ * CV_FARM_WORKER_STRIKES failures in a row, and the others finish it; a
+ * merged result of its own clears its strikes. */
+static void test_worker_strikes(void) {
+  uint64_t job;
+  cv_farm *f = new_job(&job);
+  failures_seen seen = {0};
+  cv_farm_on_job_failed(f, on_job_failed, &seen);
+  ASSERT_OK(cv_farm_worker_joined(f, 2));
+  size_t count = 99;
+  cv_farm_job_status st;
+  for (int i = 0; i < CV_FARM_WORKER_STRIKES; i++) fail_one(f, 1, "out of memory", &count);
+  ASSERT_EQ(count, 0u);
+  ASSERT_OK(cv_farm_job_status_get(f, job, &st));
+  ASSERT_EQ(st.failed, 0);
+  ASSERT_EQ(st.workers_excluded, 1u);
+  ASSERT_EQ(st.unit_failures, (uint32_t)CV_FARM_WORKER_STRIKES);
+  cv_msg_unit_assign a;
+  ASSERT_EQ(cv_farm_next(f, 1, 0, &a, 1), 0u); /* nothing for it: the only job excludes it */
+  finish_with(f, job, 2);
+  ASSERT_OK(cv_farm_job_status_get(f, job, &st));
+  ASSERT_TRUE(st.done && !st.failed);
+  ASSERT_EQ(seen.calls, 0);
+  assert_frame_is_reference(f, job);
+  cv_farm_free(f);
+
+  /* Failures with a good result between them are not in a row. */
+  f = new_job(&job);
+  for (int round = 0; round < 3; round++) {
+    for (int i = 0; i < CV_FARM_WORKER_STRIKES - 1; i++) fail_one(f, 1, "flaky", &count);
+    ASSERT_EQ(cv_farm_next(f, 1, 0, &a, 1), 1u);
+    ASSERT_EQ(deliver(f, 1, &a), 1);
+  }
+  ASSERT_OK(cv_farm_job_status_get(f, job, &st));
+  ASSERT_EQ(st.unit_failures, 3u * (CV_FARM_WORKER_STRIKES - 1));
+  ASSERT_EQ(st.workers_excluded, 0u);
+  ASSERT_EQ(st.failed, 0);
+  finish_with(f, job, 1);
+  assert_frame_is_reference(f, job);
+  cv_farm_free(f);
+}
+
+/* The job fails, once, when no live worker can render it: when the last
+ * one able to gets its strikes, or disconnects. */
+static void test_no_renderer_left(void) {
+  uint64_t job, other;
+  cv_farm *f = new_job(&job);
+  add_job(f, -1, &other); /* lower priority: served once the first has no units */
+  failures_seen seen = {0};
+  cv_farm_on_job_failed(f, on_job_failed, &seen);
+  static cv_unit leased[16];
+  size_t count = 99;
+  cv_error err = {0};
+  cv_farm_job_status st;
+  cv_msg_unit_assign a, c[2];
+  ASSERT_EQ(cv_farm_next(f, 3, 0, c, 2), 2u); /* worker 3 holds two units of the job */
+  ASSERT_TRUE(c[0].job_id == job && c[1].job_id == job);
+  for (int i = 0; i < CV_FARM_WORKER_STRIKES; i++) fail_one(f, 1, "first", &count);
+  for (int i = 0; i < CV_FARM_WORKER_STRIKES; i++) fail_one(f, 2, "second", &count);
+  ASSERT_EQ(seen.calls, 0);
+  /* Workers 1 and 2 are off the job; they get the other job's units. */
+  ASSERT_EQ(cv_farm_next(f, 1, 0, &a, 1), 1u);
+  ASSERT_EQ(a.job_id, other);
+  ASSERT_EQ(deliver(f, 1, &a), 1);
+  const char *why = "unit 5: camera looks along the scene's up; give it an \"up\"";
+  ASSERT_OK(cv_farm_unit_failed(f, 3, c[0].unit_id, CV_EINVAL, why, leased, 16, &count, NULL));
+  ASSERT_EQ(seen.calls, 0);
+  fail_one(f, 3, why, &count);
+  ASSERT_EQ(seen.calls, 0);
+  fail_one(f, 3, why, &count); /* its third in a row: no one is left */
+  ASSERT_EQ(seen.calls, 1);
+  ASSERT_EQ(seen.job, job);
+  ASSERT_TRUE(strcmp(seen.message, why) == 0);
+  ASSERT_EQ(count, 1u); /* the unit worker 3 still held, for UNIT_CANCEL */
+  ASSERT_EQ(fail_one_leased[0].holder, 3u);
+  ASSERT_EQ(fail_one_leased[0].unit_id, c[1].unit_id);
+  ASSERT_OK(cv_farm_job_status_get(f, job, &st));
+  ASSERT_EQ(st.failed, 1);
+  ASSERT_EQ(st.done, 0);
+  ASSERT_EQ(st.cancelled, 0);
+  ASSERT_EQ(st.workers_excluded, 3u);
+  ASSERT_TRUE(strcmp(st.error, why) == 0);
+  /* Late results and reports are dropped; the callback is not called again. */
+  ASSERT_EQ(deliver(f, 3, &c[1]), 0);
+  ASSERT_EQ(cv_farm_unit_failed(f, 3, c[1].unit_id, CV_EIO, "late", leased, 16, &count, NULL),
+            CV_ENOTFOUND);
+  ASSERT_EQ(count, 0u);
+  ASSERT_EQ(seen.calls, 1);
+  ASSERT_OK(cv_farm_job_status_get(f, job, &st));
+  ASSERT_EQ(st.units_merged, 0u);
+  /* It cannot be cancelled or extended; the other job goes on. */
+  ASSERT_EQ(cv_farm_cancel_job(f, job, leased, 16, &count, &err), CV_EINVAL);
+  ASSERT_TRUE(strstr(err.message, "failed already") != NULL);
+  cv_error_clear(&err);
+  ASSERT_EQ(cv_farm_extend_job(f, job, 40, &err), CV_EINVAL);
+  ASSERT_TRUE(strstr(err.message, "failed") != NULL);
+  ASSERT_EQ(cv_farm_next(f, 4, 0, &a, 1), 1u);
+  ASSERT_EQ(a.job_id, other);
+  ASSERT_EQ(deliver(f, 4, &a), 1);
+  ASSERT_OK(cv_farm_job_status_get(f, other, &st));
+  ASSERT_EQ(st.failed, 0);
+  ASSERT_EQ(st.units_merged, 2u);
+  cv_farm_free(f);
+
+  /* The last worker that could render it disconnects: it fails then, and
+   * the excluded worker's unit of it comes back for UNIT_CANCEL. */
+  f = new_job(&job);
+  memset(&seen, 0, sizeof seen);
+  cv_farm_on_job_failed(f, on_job_failed, &seen);
+  ASSERT_EQ(cv_farm_next(f, 2, 0, &a, 1), 1u);
+  ASSERT_EQ(cv_farm_next(f, 1, 0, c, 1), 1u);
+  for (int i = 0; i < CV_FARM_WORKER_STRIKES; i++) fail_one(f, 1, "no GPU", &count);
+  ASSERT_EQ(seen.calls, 0);
+  ASSERT_EQ(cv_farm_worker_lost(f, 2, leased, 16), 1u);
+  ASSERT_EQ(seen.calls, 1);
+  ASSERT_TRUE(strcmp(seen.message, "no GPU") == 0);
+  ASSERT_EQ(leased[0].holder, 1u);
+  ASSERT_EQ(leased[0].unit_id, c[0].unit_id);
+  cv_farm_free(f);
+
+  /* With no worker left at all the job waits: one may come. */
+  f = new_job(&job);
+  memset(&seen, 0, sizeof seen);
+  cv_farm_on_job_failed(f, on_job_failed, &seen);
+  for (int i = 0; i < CV_FARM_WORKER_STRIKES - 1; i++) fail_one(f, 1, "flaky", &count);
+  ASSERT_EQ(cv_farm_worker_lost(f, 1, leased, 16), 0u);
+  ASSERT_EQ(seen.calls, 0);
+  finish_with(f, job, 5);
+  cv_farm_free(f);
+
+  /* A single worker with its strikes: failed; without a message the error
+   * names the code. */
+  f = new_job(&job);
+  static cv_unit none[1];
+  for (int i = 0; i < CV_FARM_WORKER_STRIKES; i++) {
+    ASSERT_EQ(cv_farm_next(f, 1, 0, &a, 1), 1u);
+    ASSERT_OK(cv_farm_unit_failed(f, 1, a.unit_id, CV_EIO, "", none, 1, &count, NULL));
+  }
+  ASSERT_OK(cv_farm_job_status_get(f, job, &st));
+  ASSERT_EQ(st.failed, 1);
+  ASSERT_TRUE(strcmp(st.error, cv_strerror(CV_EIO)) == 0);
+  ASSERT_EQ(cv_farm_next(f, 1, 0, &a, 1), 0u);
+  cv_farm_free(f);
+}
+
 /* A unit a worker cannot render goes to another worker at once and the job
  * goes on; CV_FARM_MAX_UNIT_FAILURES of them fail the job, once. */
 static void test_unit_failures(void) {
@@ -217,80 +395,10 @@ static void test_unit_failures(void) {
   cv_farm_free(ref);
   cv_farm_free(f);
 
-  /* Three failures, from two workers, one unit failing twice: the job
-   * fails. Worker 3's units come back for UNIT_CANCEL; a second job of the
-   * farm goes on. */
-  uint64_t other;
-  f = new_job(&job);
-  add_job(f, -1, &other); /* lower priority: served once the first has no units */
-  memset(&seen, 0, sizeof seen);
-  cv_farm_on_job_failed(f, on_job_failed, &seen);
-  cv_msg_unit_assign c[2];
-  ASSERT_EQ(cv_farm_next(f, 1, 0, &a, 1), 1u);
-  ASSERT_EQ(cv_farm_next(f, 2, 0, &b, 1), 1u);
-  ASSERT_EQ(cv_farm_next(f, 3, 0, c, 2), 2u);
-  ASSERT_TRUE(a.job_id == job && b.job_id == job && c[0].job_id == job && c[1].job_id == job);
-  ASSERT_OK(cv_farm_unit_failed(f, 1, a.unit_id, CV_EINVAL, "first", leased, 16, &count, NULL));
-  ASSERT_OK(cv_farm_unit_failed(f, 2, b.unit_id, CV_EINVAL, "second", leased, 16, &count, NULL));
-  ASSERT_EQ(count, 0u);
-  ASSERT_EQ(seen.calls, 0);
-  cv_msg_unit_assign again;
-  ASSERT_EQ(cv_farm_next(f, 2, 0, &again, 1), 1u);
-  ASSERT_EQ(again.unit_id, a.unit_id);
-  const char *why = "unit 5: camera looks along the scene's up; give it an \"up\"";
-  ASSERT_OK(cv_farm_unit_failed(f, 2, again.unit_id, CV_EINVAL, why, leased, 16, &count, NULL));
-  ASSERT_EQ(seen.calls, 1);
-  ASSERT_EQ(seen.job, job);
-  ASSERT_TRUE(strcmp(seen.message, why) == 0);
-  ASSERT_EQ(count, 2u);
-  for (size_t i = 0; i < 2; i++) {
-    ASSERT_EQ(leased[i].holder, 3u);
-    ASSERT_EQ(leased[i].job_id, job);
-    ASSERT_TRUE(leased[i].unit_id == c[0].unit_id || leased[i].unit_id == c[1].unit_id);
-  }
-  ASSERT_TRUE(leased[0].unit_id != leased[1].unit_id);
-  ASSERT_OK(cv_farm_job_status_get(f, job, &st));
-  ASSERT_EQ(st.failed, 1);
-  ASSERT_EQ(st.done, 0);
-  ASSERT_EQ(st.cancelled, 0);
-  ASSERT_EQ(st.unit_failures, 3u);
-  ASSERT_TRUE(strcmp(st.error, why) == 0);
-  /* Late results and reports are dropped; the callback is not called again. */
-  ASSERT_EQ(deliver(f, 3, &c[0]), 0);
-  ASSERT_EQ(cv_farm_unit_failed(f, 3, c[1].unit_id, CV_EIO, "late", leased, 16, &count, NULL),
-            CV_ENOTFOUND);
-  ASSERT_EQ(count, 0u);
-  ASSERT_EQ(seen.calls, 1);
-  ASSERT_OK(cv_farm_job_status_get(f, job, &st));
-  ASSERT_EQ(st.units_merged, 0u);
-  ASSERT_TRUE(strcmp(st.error, why) == 0);
-  /* It cannot be cancelled or extended; the other job's units come next. */
-  cv_error_clear(&err);
-  ASSERT_EQ(cv_farm_cancel_job(f, job, leased, 16, &count, &err), CV_EINVAL);
-  ASSERT_TRUE(strstr(err.message, "failed already") != NULL);
-  cv_error_clear(&err);
-  ASSERT_EQ(cv_farm_extend_job(f, job, 40, &err), CV_EINVAL);
-  ASSERT_TRUE(strstr(err.message, "failed") != NULL);
-  ASSERT_EQ(cv_farm_next(f, 4, 0, &a, 1), 1u);
-  ASSERT_EQ(a.job_id, other);
-  ASSERT_EQ(deliver(f, 4, &a), 1);
-  ASSERT_OK(cv_farm_job_status_get(f, other, &st));
-  ASSERT_EQ(st.failed, 0);
-  ASSERT_EQ(st.units_merged, 1u);
-  cv_farm_free(f);
-
-  /* Without a message the job's error names the code. */
-  f = new_job(&job);
-  for (int i = 0; i < CV_FARM_MAX_UNIT_FAILURES; i++) {
-    ASSERT_EQ(cv_farm_next(f, 1, 0, &a, 1), 1u);
-    ASSERT_OK(cv_farm_unit_failed(f, 1, a.unit_id, CV_EIO, "", leased, 16, &count, NULL));
-  }
-  ASSERT_OK(cv_farm_job_status_get(f, job, &st));
-  ASSERT_EQ(st.failed, 1);
-  ASSERT_TRUE(strcmp(st.error, cv_strerror(CV_EIO)) == 0);
-  ASSERT_EQ(cv_farm_next(f, 1, 0, &a, 1), 0u);
-  cv_farm_free(f);
+  test_worker_strikes();
+  test_no_renderer_left();
 }
+
 
 static void test_refusals(void) {
   uint64_t job;

@@ -327,5 +327,7 @@ fid=$(request POST /api/jobs 201 "${auth[@]}" --data "$down" | sed -n 's/^{"id":
 for _ in $(seq 400); do request GET /api/jobs/$fid 200 | grep -q '"state":"failed"' && break; sleep 0.05; done
 request GET /api/jobs/$fid 200 | grep -q '"state":"failed".*"error":"the workers cannot render it: .*up' ||
   fail "the unrenderable job did not fail with the reason: $(cat "$work/body")"
+grep -q '"unit_failures":[3-9].*"workers_excluded":[1-9]' "$work/body" ||
+  fail "the failed job does not count its workers' failures: $(cat "$work/body")"
 request GET /api/jobs/$fid/result.exr 409 >/dev/null
 echo "test_http: all passed"

@@ -594,10 +594,41 @@ static void check_scale(void) {
   cv_scheduler_free(s);
 }
 
+/* An excluded worker gets none of the job's units, not even as the count
+ * of what it may take; others do, and units it held stay its own. */
+static void check_exclude(void) {
+  cv_scheduler *s = new_scheduler();
+  cv_error err = {0};
+  add_small_job(s, 1, 5, 4);
+  add_small_job(s, 2, 0, 2);
+  cv_unit u[8];
+  ASSERT_EQ(cv_scheduler_next(s, 7, 0, u, 1), 1);
+  ASSERT_EQ(u[0].job_id, 1);
+  ASSERT_OK(cv_scheduler_exclude(s, 1, 7, &err));
+  ASSERT_OK(cv_scheduler_exclude(s, 1, 7, &err)); /* twice is once */
+  ASSERT_EQ(cv_scheduler_exclude(s, 99, 7, &err), CV_ENOTFOUND);
+  ASSERT_EQ(cv_scheduler_exclude(s, 1, 0, NULL), CV_ENOTFOUND);
+  ASSERT_EQ(cv_scheduler_holder(s, u[0].unit_id), 7);
+  /* The higher-priority job has 3 pending, but worker 7 may take only the
+   * other job's 2. */
+  ASSERT_EQ(cv_scheduler_next(s, 7, 0, u + 1, 8), 2);
+  ASSERT_TRUE(u[1].job_id == 2 && u[2].job_id == 2);
+  ASSERT_EQ(cv_scheduler_next(s, 7, 0, u + 3, 8), 0);
+  ASSERT_EQ(cv_scheduler_next(s, 8, 0, u + 3, 8), 3);
+  for (int i = 3; i < 6; i++) ASSERT_EQ(u[i].job_id, 1);
+  /* Its unit handed back goes to another worker, never to it. */
+  ASSERT_OK(cv_scheduler_release(s, u[0].unit_id, 7));
+  ASSERT_EQ(cv_scheduler_next(s, 7, 0, u + 6, 1), 0);
+  ASSERT_EQ(cv_scheduler_next(s, 8, 0, u + 6, 1), 1);
+  ASSERT_EQ(u[6].unit_id, u[0].unit_id);
+  cv_scheduler_free(s);
+}
+
 int main(void) {
   check_decomposition();
   check_leases();
   check_release();
+  check_exclude();
   check_complete();
   check_passes();
   check_priority();

@@ -385,8 +385,27 @@ static void on_job_failed(void *user, uint64_t job, const char *message) {
   snprintf(failed_message, sizeof failed_message, "%s", message);
 }
 
-/* A job every unit of which fails: the third failure fails it, and the
- * good worker, holding one of its units, is told to drop it. */
+/* Asserts fd gets no frame while the server runs for about ms; fd (which
+ * holds nothing) and the good worker heartbeat meanwhile. */
+static void nothing_sent(int fd, int ms) {
+  static cv_wire_msg hb;
+  memset(&hb, 0, sizeof hb);
+  hb.type = CV_MSG_HEARTBEAT;
+  for (int spins = 0; spins < ms; spins++) {
+    if (spins % 40 == 0) {
+      send_msg(fd, &hb);
+      heartbeat_good_worker();
+    }
+    pump(1);
+    struct pollfd p = {fd, POLLIN, 0};
+    if (poll(&p, 1, 0) > 0) CV_FAIL("the server sent a frame; none was due");
+  }
+}
+
+/* A job every unit of which fails. A worker failing three in a row is kept
+ * off it while another can still render it; when the last one also has its
+ * three the job fails, once, and that worker is told to drop the unit of
+ * the job it still holds. */
 static void test_job_fails(const cv_farm_job_spec *spec) {
   uint64_t job;
   ASSERT_OK(cv_farm_add_job(farm, spec, &job, NULL));
@@ -398,22 +417,41 @@ static void test_job_fails(const cv_farm_job_spec *spec) {
   ASSERT_EQ(handshake(fd, &secret, &r, &m), (uint32_t)CV_MSG_WELCOME);
   uint64_t first = 0;
   char why[64];
-  for (int i = 0; i < CV_FARM_MAX_UNIT_FAILURES; i++) {
+  for (int i = 0; i < CV_FARM_WORKER_STRIKES; i++) {
     request_one(fd);
     ASSERT_EQ(recv_msg(fd, &r, &m), (uint32_t)CV_MSG_UNIT_ASSIGN);
     ASSERT_EQ(m.u.assign.job_id, job);
     if (i == 0) first = m.u.assign.unit_id;
     ASSERT_EQ(m.u.assign.unit_id, first); /* straight back to the next request */
-    ASSERT_EQ(failed_calls, 0);
     snprintf(why, sizeof why, "unit %llu: render failed (%d)", (unsigned long long)first, i);
     heartbeat_good_worker(); /* it keeps its units meanwhile */
     send_unit_failed(fd, first, why);
   }
+  ASSERT_EQ(failed_calls, 0); /* the good worker may still render it */
+  cv_farm_job_status st = status_of(job);
+  ASSERT_EQ(st.failed, 0);
+  ASSERT_EQ(st.workers_excluded, 1u);
+  request_one(fd);
+  nothing_sent(fd, 200); /* the only job with units excludes it */
+
+  /* The good worker fails the same unit three times too: no one is left. */
+  static cv_wire_msg idle; /* fd holds nothing and says so meanwhile */
+  memset(&idle, 0, sizeof idle);
+  idle.type = CV_MSG_HEARTBEAT;
+  for (int i = 0; i < CV_FARM_WORKER_STRIKES; i++) {
+    ASSERT_EQ(failed_calls, 0);
+    send_msg(fd, &idle);
+    ASSERT_EQ(good_worker_still_served(), first);
+    snprintf(why, sizeof why, "unit %llu: out of memory (%d)", (unsigned long long)first, i);
+    send_unit_failed(good_fd, first, why);
+  }
+  pump(5);
   ASSERT_EQ(failed_calls, 1);
   ASSERT_EQ(failed_job, job);
   ASSERT_TRUE(strcmp(failed_message, why) == 0);
-  cv_farm_job_status st = status_of(job);
+  st = status_of(job);
   ASSERT_EQ(st.failed, 1);
+  ASSERT_EQ(st.workers_excluded, 2u);
   ASSERT_TRUE(strcmp(st.error, why) == 0);
   ASSERT_EQ(recv_msg(good_fd, &good_reader, &m), (uint32_t)CV_MSG_UNIT_CANCEL);
   ASSERT_EQ(m.u.cancel_unit_id, held);
