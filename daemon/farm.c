@@ -37,7 +37,7 @@ typedef struct job {
   struct strike {
     uint64_t worker_id;
     uint32_t count;
-  } *strikes;
+  } * strikes;
   size_t num_strikes, strikes_cap;
 } job;
 

@@ -372,7 +372,8 @@ int cv_scheduler_start_pass(cv_scheduler *s, uint64_t job_id, uint32_t spp_begin
   unit_state *units = calloc((size_t)n, sizeof *units);
   uint32_t *requeue = malloc((size_t)n * sizeof *requeue);
   if (!units || !requeue ||
-      cv_array_reserve((void **)&s->ranges, &s->ranges_cap, s->nranges + 1, sizeof *s->ranges) != 0) {
+      cv_array_reserve((void **)&s->ranges, &s->ranges_cap, s->nranges + 1, sizeof *s->ranges) !=
+          0) {
     free(units);
     free(requeue);
     return cv_error_set(err, CV_ENOMEM, NULL, 0, "job %llu: out of memory for %llu units", jid,
@@ -470,7 +471,8 @@ int cv_scheduler_exclude(cv_scheduler *s, uint64_t job_id, uint64_t worker_id, c
     return cv_error_set(err, CV_ENOTFOUND, NULL, 0, "scheduler: no job %llu to exclude from",
                         (unsigned long long)job_id);
   if (is_excluded(j, worker_id)) return CV_OK;
-  if (cv_array_reserve((void **)&j->excluded, &j->excluded_cap, j->nexcluded + 1, sizeof *j->excluded))
+  if (cv_array_reserve((void **)&j->excluded, &j->excluded_cap, j->nexcluded + 1,
+                       sizeof *j->excluded))
     return cv_error_set(err, CV_ENOMEM, NULL, 0, "scheduler: out of memory");
   j->excluded[j->nexcluded++] = worker_id;
   return CV_OK;
@@ -492,7 +494,8 @@ size_t cv_scheduler_next(cv_scheduler *s, uint64_t worker_id, uint64_t now_ms, c
   int found;
   size_t wi = find_worker(s, worker_id, &found);
   if (!found) {
-    if (cv_array_reserve((void **)&s->workers, &s->workers_cap, s->nworkers + 1, sizeof *s->workers) != 0)
+    if (cv_array_reserve((void **)&s->workers, &s->workers_cap, s->nworkers + 1,
+                         sizeof *s->workers) != 0)
       return 0;
     unit_ref *held = malloc(k * sizeof *held);
     if (!held) return 0;
