@@ -16,6 +16,7 @@
 #include "cv_farm.h"
 #include "cv_http_api.h"
 #include "cv_jobs.h"
+#include "cv_state_lock.h"
 #include "cv_store.h"
 #include "cv_worker_server.h"
 
@@ -354,6 +355,11 @@ int main(int argc, char **argv) {
             strerror(errno));
     return 1;
   }
+  int state_lock;
+  if (cv_state_lock(cfg.state, &state_lock, &err)) {
+    fprintf(stderr, "converged: %s\n", cv_error_format(&err, buf, sizeof buf));
+    return 1;
+  }
   char secret_path[4200], token_path[4200], db_path[4200];
   snprintf(secret_path, sizeof secret_path, "%s", cfg.secret_file);
   if (!cfg.secret_file[0]) snprintf(secret_path, sizeof secret_path, "%s/worker-secret", cfg.state);
@@ -466,5 +472,6 @@ done:
   cv_store_close(store);
   cv_auth_key_wipe(&secret);
   cv_auth_key_wipe(&token);
+  close(state_lock); /* last: everything under the state folder is written */
   return status;
 }

@@ -91,6 +91,15 @@ hport=$(sed -n 's/.*(http port \([0-9]*\)).*/\1/p' "$work/coord2.log" | head -1)
 api=http://127.0.0.1:$hport
 token=$(cat "$work/state2/token")
 auth=(-H "Authorization: Bearer $token" -H 'Content-Type: application/json')
+# A second coordinator on the same state folder refuses to start (it would
+# resume the same jobs and overwrite their files); the first one goes on.
+if "$build/daemon/converged" --state "$work/state2" --workers-listen 127.0.0.1:0 \
+  --http 127.0.0.1:0 2>"$work/second.log"; then
+  fail "a second converged started on a state folder in use"
+fi
+grep -q "in use by another converged (pid $cpid)" "$work/second.log" ||
+  fail "the second converged did not say why: $(cat "$work/second.log")"
+request GET /api/jobs 200 >/dev/null
 job='{"scene":"cornell-box","spp":32,"width":64,"height":48,"tile":16,"unit_spp":8,"pass_spp":16,"seed":3}'
 request POST /api/jobs 401 --data "$job" >/dev/null
 request POST /api/jobs 400 "${auth[@]}" --data '{"scene":' | grep -q 'not valid JSON' || fail "bad JSON"
