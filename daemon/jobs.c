@@ -132,8 +132,36 @@ static int result_attributes(const job *j, const cv_pass_loop *loop, cv_image *a
   return rc;
 }
 
+/* result.exr and report.json of the loop's last analysed pass, stop
+ * reason and all. On the analysis thread, or on the loop thread for a job
+ * cancelled mid-pass (the analysis thread has nothing of it then). */
+static int write_result(const job *j, cv_error *err) {
+  const cv_film *film = cv_pass_loop_film(j->loop);
+  const cv_analysis *analysis = cv_pass_loop_analysis(j->loop);
+  if (!film || !analysis)
+    return cv_error_set(err, CV_ENOTFOUND, NULL, 0, "no pass of the job has been analysed");
+  char path[4400];
+  cv_image attrs;
+  memset(&attrs, 0, sizeof attrs);
+  int rc = CV_OK;
+  if (result_attributes(j, j->loop, &attrs))
+    rc = cv_error_set(err, CV_ELIMIT, NULL, 0, "too many or too long attributes");
+  cv__job_path(j, "result.exr", path, sizeof path);
+  if (!rc) rc = cv_outputs_write_exr(path, film, analysis, &attrs, err);
+  cv_image_free(&attrs);
+  json_t *report = rc ? NULL : cv_report_job(j->loop);
+  if (report) {
+    json_object_set_new(report, "scene", json_string(j->spec.scene));
+    json_object_set_new(report, "job", json_integer((json_int_t)j->id));
+    cv__job_path(j, "report.json", path, sizeof path);
+    rc = cv_outputs_write_report(path, report, err);
+  }
+  return rc;
+}
+
 /* Denoise, estimate, decide; the preview after every pass, the result and
- * report once the job stops. On the analysis thread. */
+ * report once the job stops (also when it was cancelled meanwhile: the
+ * pass is whole). On the analysis thread. */
 static void analyse(job *j) {
   cv_error err = {0};
   char path[4400];
@@ -148,22 +176,7 @@ static void analyse(job *j) {
   }
   uint32_t begin = 0;
   j->more = rc ? 0 : cv_pass_loop_next(j->loop, &begin, &j->next_end);
-  if (!rc && !j->more && cv_pass_loop_stop_reason(j->loop) != CV_STOP_CANCELLED) {
-    cv_image attrs;
-    memset(&attrs, 0, sizeof attrs);
-    if (result_attributes(j, j->loop, &attrs))
-      rc = cv_error_set(&err, CV_ELIMIT, NULL, 0, "too many or too long attributes");
-    cv__job_path(j, "result.exr", path, sizeof path);
-    if (!rc) rc = cv_outputs_write_exr(path, film, analysis, &attrs, &err);
-    cv_image_free(&attrs);
-    json_t *report = rc ? NULL : cv_report_job(j->loop);
-    if (report) {
-      json_object_set_new(report, "scene", json_string(j->spec.scene));
-      json_object_set_new(report, "job", json_integer((json_int_t)j->id));
-      cv__job_path(j, "report.json", path, sizeof path);
-      rc = cv_outputs_write_report(path, report, &err);
-    }
-  }
+  if (!rc && !j->more) rc = write_result(j, &err);
   j->analysis_rc = rc;
   if (rc) cv_error_format(&err, j->analysis_error, sizeof j->analysis_error);
 }
@@ -554,7 +567,7 @@ static void apply_analysis(cv_jobs *js, job *j) {
     j->pass_started = cv__monotonic_seconds();
   } else {
     j->state = j->stop == CV_STOP_CANCELLED ? JOB_CANCELLED : JOB_DONE;
-    j->has_result = j->state == JOB_DONE;
+    j->has_result = 1;
     j->finished_ms = cv__wall_ms();
   }
   /* The pass and the decision together: a restart sees both or neither. */
@@ -602,6 +615,20 @@ int cv_jobs_cancel(cv_jobs *js, uint64_t id, cv_unit *leased, size_t max, size_t
   j->state = JOB_CANCELLED;
   j->stop = CV_STOP_CANCELLED;
   j->finished_ms = cv__wall_ms();
+  /* Its last analysed pass is its result: what the user stopped it with.
+   * Samples merged since then are not in it (nor analysed); the file's
+   * spp attribute says which pass it is. Once per job, so on this thread. */
+  uint32_t begin, end;
+  (void)cv_pass_loop_next(j->loop, &begin, &end); /* the loop records its stop: cancelled */
+  if (j->num_history > 0) {
+    cv_error werr = {0};
+    char buf[CV_ERROR_MESSAGE_MAX + 300];
+    if (write_result(j, &werr) == CV_OK)
+      j->has_result = 1;
+    else
+      cv__daemon_log("job %" PRIu64 ": cancelled, but its result was not written: %s", id,
+                     cv_error_format(&werr, buf, sizeof buf));
+  }
   cv__job_store_logged(js, j);
   return CV_OK;
 }

@@ -190,7 +190,7 @@ static int load_finished(cv_jobs *js, const stored_job *sj, cv_error *err) {
   char path[4400];
   struct stat st;
   cv__job_path(j, "result.exr", path, sizeof path);
-  j->has_result = j->state == JOB_DONE && stat(path, &st) == 0;
+  j->has_result = (j->state == JOB_DONE || j->state == JOB_CANCELLED) && stat(path, &st) == 0;
   cv__job_path(j, "preview.png", path, sizeof path);
   j->has_preview = stat(path, &st) == 0;
   js->jobs[js->num_jobs++] = j;

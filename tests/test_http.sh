@@ -339,4 +339,24 @@ request GET /api/jobs/$fid 200 | grep -q '"state":"failed".*"error":"the workers
 grep -q '"unit_failures":[3-9].*"workers_excluded":[1-9]' "$work/body" ||
   fail "the failed job does not count its workers' failures: $(cat "$work/body")"
 request GET /api/jobs/$fid/result.exr 409 >/dev/null
+# A job cancelled after its first analysed pass keeps that pass as its
+# result (denoised, with its estimate), saying it was cancelled.
+long='{"scene":"cornell-box","goal":"relmse=1e-9","spp":65536,"width":32,"height":32,"tile":16,"unit_spp":8,"pass_spp":16,"seed":9}'
+lid=$(request POST /api/jobs 201 "${auth[@]}" --data "$long" | sed -n 's/^{"id":\([0-9]*\).*/\1/p')
+for _ in $(seq 400); do request GET /api/jobs/$lid 200 | grep -q '"passes":\[{' && break; sleep 0.05; done
+request POST /api/jobs/$lid/cancel 200 "${auth[@]}" >/dev/null
+for _ in $(seq 200); do request GET /api/jobs/$lid 200 | grep -q '"state":"cancelled"' && break; sleep 0.05; done
+request GET /api/jobs/$lid 200 >"$work/cancelled.json"
+python3 - "$work/cancelled.json" "$lid" <<'PY' || fail "cancelled job: $(cat "$work/cancelled.json")"
+import json, sys
+j = json.load(open(sys.argv[1]))
+assert j['state'] == 'cancelled' and j['stop_reason'] == 'cancelled', j['state']
+assert len(j['passes']) >= 1, j['passes']
+assert j['outputs']['result'] == '/api/jobs/%s/result.exr' % sys.argv[2], j['outputs']
+PY
+request GET /api/jobs/$lid/result.exr 200 >"$work/cancelled.exr"
+if command -v exrheader >/dev/null; then
+  exrheader "$work/cancelled.exr" | grep -q 'cancelled' || fail "the cancelled result does not say so"
+  exrheader "$work/cancelled.exr" | grep -q 'error.Y' || fail "the cancelled result has no error map"
+fi
 echo "test_http: all passed"
