@@ -44,9 +44,9 @@ typedef struct job {
 struct cv_farm {
   cv_scheduler *sched;
   scene *scenes;
-  size_t num_scenes;
+  size_t num_scenes, scenes_cap;
   job *jobs;
-  size_t num_jobs;
+  size_t num_jobs, jobs_cap;
   uint64_t next_job_id;
   cv_farm_pass_cb on_pass;
   void *on_pass_user;
@@ -140,9 +140,8 @@ int cv_farm_add_scene(cv_farm *f, const char *path, const char *entry,
                         (unsigned long long)size, (unsigned long long)CV_WIRE_MAX_SCENE);
   for (size_t i = 0; i < f->num_scenes; i++)
     if (memcmp(f->scenes[i].hash, hash, CV_WIRE_HASH_BYTES) == 0) return CV_OK;
-  scene *grown = realloc(f->scenes, (f->num_scenes + 1) * sizeof *grown);
-  if (!grown) return cv_error_set(err, CV_ENOMEM, "farm", 0, "out of memory");
-  f->scenes = grown;
+  if (cv_array_reserve((void **)&f->scenes, &f->scenes_cap, f->num_scenes + 1, sizeof *f->scenes))
+    return cv_error_set(err, CV_ENOMEM, "farm", 0, "out of memory");
   scene *s = &f->scenes[f->num_scenes];
   memcpy(s->hash, hash, CV_WIRE_HASH_BYTES);
   snprintf(s->entry, sizeof s->entry, "%s", entry);
@@ -237,13 +236,12 @@ static int add_job(cv_farm *f, const cv_farm_job_spec *spec, cv_merge *merged, u
                       spec->pass_spp, CV_WIRE_MAX_SPP);
   else if (strlen(options) > CV_WIRE_OPTIONS_MAX)
     rc = cv_error_set(err, CV_ELIMIT, "job", 0, "scene options over %d bytes", CV_WIRE_OPTIONS_MAX);
-  job *grown = rc ? NULL : realloc(f->jobs, (f->num_jobs + 1) * sizeof *grown);
-  if (!rc && !grown) rc = cv_error_set(err, CV_ENOMEM, "farm", 0, "out of memory");
+  if (!rc && cv_array_reserve((void **)&f->jobs, &f->jobs_cap, f->num_jobs + 1, sizeof *f->jobs))
+    rc = cv_error_set(err, CV_ENOMEM, "farm", 0, "out of memory");
   if (rc) {
     cv_merge_free(merged);
     return rc;
   }
-  f->jobs = grown;
   job *j = &f->jobs[f->num_jobs];
   memset(j, 0, sizeof *j);
   j->id = spec->id ? spec->id : f->next_job_id;

@@ -8,6 +8,7 @@
  * the loop thread reads only the job's own copies (history, state) until
  * cv_jobs_poll takes the job back. */
 #include "jobs_internal.h"
+#include "cv_array.h"
 
 #include "cv_files.h"
 #include "daemon_log.h"
@@ -258,13 +259,8 @@ static void on_farm_unit(void *user, const cv_unit *u, uint64_t worker_id) {
       row = js->workers[i].row;
       js->workers[i].units++;
     }
-  if (js->num_units == js->cap_units) {
-    size_t cap = js->cap_units ? 2 * js->cap_units : 1024;
-    cv_store_unit *grown = realloc(js->units, cap * sizeof *grown);
-    if (!grown) return; /* the unit is merged; only its record is lost */
-    js->units = grown;
-    js->cap_units = cap;
-  }
+  if (cv_array_reserve((void **)&js->units, &js->cap_units, js->num_units + 1, sizeof *js->units))
+    return; /* the unit is merged; only its record is lost */
   /* Recorded by where it lies in the job (first sample, tile), not by the
    * scheduler's id, which starts again at 1 in a restarted daemon: the same
    * unit rendered again after a restart is then the same row. */
@@ -288,13 +284,9 @@ void cv_jobs_worker_event(cv_jobs *js, const cv_worker_info *w, int connected) {
   cv_error err = {0};
   char buf[CV_ERROR_MESSAGE_MAX + 300];
   if (connected) {
-    if (js->num_workers == js->cap_workers) {
-      size_t cap = js->cap_workers ? 2 * js->cap_workers : 16;
-      worker_row *grown = realloc(js->workers, cap * sizeof *grown);
-      if (!grown) return;
-      js->workers = grown;
-      js->cap_workers = cap;
-    }
+    if (cv_array_reserve((void **)&js->workers, &js->cap_workers, js->num_workers + 1,
+                         sizeof *js->workers))
+      return;
     int64_t row = 0;
     if (cv_store_worker_connected(js->cfg.store, w->name, w->peer, w->cores, cv__wall_ms(), &row,
                                   &err))

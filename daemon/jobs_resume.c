@@ -3,6 +3,7 @@
  * farm where their checkpoints stand, with their pass history, so their
  * decisions are the ones they would have made. */
 #include "jobs_internal.h"
+#include "cv_array.h"
 
 #include "daemon_log.h"
 #include "monotonic.h"
@@ -32,13 +33,8 @@ typedef struct stored_jobs {
 
 static int collect_job(void *user, const cv_store_job *row) {
   stored_jobs *l = user;
-  if (l->count == l->cap) {
-    size_t cap = l->cap ? 2 * l->cap : 16;
-    stored_job *grown = realloc(l->items, cap * sizeof *grown);
-    if (!grown) return CV_ENOMEM;
-    l->items = grown;
-    l->cap = cap;
-  }
+  if (cv_array_reserve((void **)&l->items, &l->cap, l->count + 1, sizeof *l->items))
+    return CV_ENOMEM;
   stored_job *sj = &l->items[l->count];
   memset(sj, 0, sizeof *sj);
   sj->id = row->id;
@@ -64,13 +60,8 @@ static int collect_pass(void *user, uint32_t pass, uint32_t planned_end, const c
   (void)pass;
   (void)planned_end;
   stored_passes *l = user;
-  if (l->count == l->cap) {
-    size_t cap = l->cap ? 2 * l->cap : 16;
-    cv_pass_record *grown = realloc(l->records, cap * sizeof *grown);
-    if (!grown) return CV_ENOMEM;
-    l->records = grown;
-    l->cap = cap;
-  }
+  if (cv_array_reserve((void **)&l->records, &l->cap, l->count + 1, sizeof *l->records))
+    return CV_ENOMEM;
   l->records[l->count++] = *r;
   return 0;
 }

@@ -1,5 +1,6 @@
 /* pass_loop.c: plan, analyse, decide (cv_pass_loop.h). */
 #include "cv_pass_loop.h"
+#include "cv_array.h"
 
 #include "monotonic.h"
 
@@ -206,13 +207,9 @@ int cv_pass_loop_restore(cv_pass_loop *l, const cv_pass_record *records, size_t 
 uint32_t cv_pass_loop_planned_end(const cv_pass_loop *l) { return l ? l->planned_end : 0; }
 
 static int push_record(cv_pass_loop *l, const cv_pass_record *r) {
-  if (l->num_history == l->history_capacity) {
-    size_t cap = l->history_capacity ? 2 * l->history_capacity : 16;
-    cv_pass_record *h = realloc(l->history, cap * sizeof *h);
-    if (!h) return CV_ENOMEM;
-    l->history = h;
-    l->history_capacity = cap;
-  }
+  if (cv_array_reserve((void **)&l->history, &l->history_capacity, l->num_history + 1,
+                       sizeof *l->history))
+    return CV_ENOMEM;
   l->history[l->num_history++] = *r;
   return CV_OK;
 }

@@ -23,6 +23,7 @@ c_tests = []
 # --- moments and errors (proto/) ---
 c_tests += [['test_moments', 'unit', [], 30]]
 c_tests += [['test_crc32c', 'unit', [], 30]]
+c_tests += [['test_array', 'unit', [], 30]]
 c_tests += [['test_auth', 'unit', [auth_dep], 60]]
 c_tests += [['test_wire', 'unit', [], 60]]
 c_tests += [['test_tar', 'unit', [], 60]]
