@@ -13,5 +13,5 @@ render_dep = declare_dependency(link_with: render_lib, include_directories: work
   dependencies: [proto_dep, image_dep, embree_dep, threads_dep, m_dep])
 # The converge-worker program: connects to the coordinator, renders units.
 worker_exe = executable('converge-worker',
-  'worker_main.c', 'session.c', 'render_thread.c', 'worker_link.c', 'scene_cache.c',
+  'worker_main.c', 'worker_link.c', 'scene_cache.c',
   dependencies: [render_dep, auth_dep, jansson_dep, threads_dep], install: true)
