@@ -278,14 +278,23 @@ static int run(int workers) {
   pthread_t *threads = calloc((size_t)workers, sizeof *threads);
   for (int i = 0; i < workers; i++) pthread_create(&threads[i], NULL, worker_thread, NULL);
   double t0 = now(), busy = 0.0;
+  /* The slowest round's work (after the poll's wait) and where it went:
+   * what a GET that arrived at its start waited for. */
+  double worst[3] = {0.0, 0.0, 0.0};
   cv_farm_job_status st = {0};
   /* The daemon's loop: workers, HTTP, jobs. */
   while (now() - t0 < 120.0) {
     double a = now();
     cv_worker_server_poll(server, 10);
+    double b = now();
     cv_http_api_run(api);
-    cv_jobs_poll(jobs, (uint64_t)(now() * 1000.0));
-    busy += now() - a;
+    double c = now();
+    cv_jobs_poll(jobs, (uint64_t)(c * 1000.0));
+    double d = now();
+    busy += d - a;
+    double work[3] = {cv_worker_server_round_seconds(server), c - b, d - c};
+    if (work[0] + work[1] + work[2] > worst[0] + worst[1] + worst[2])
+      memcpy(worst, work, sizeof worst);
     cv_farm_job_status_get(farm, job, &st);
     if (st.done) break;
   }
@@ -321,6 +330,8 @@ static int run(int workers) {
         "%.2f ms, max %.2f ms\n",
         lat.count, lat.failed, quantile(&lat, 0.5), quantile(&lat, 0.99),
         lat.count ? lat.ms[lat.count - 1] : 0.0);
+  printf("     slowest loop round: %.1f ms (workers %.1f, HTTP %.1f, jobs %.1f)\n",
+         1e3 * (worst[0] + worst[1] + worst[2]), 1e3 * worst[0], 1e3 * worst[1], 1e3 * worst[2]);
   free(lat.ms);
   cv_farm_free(farm);
   char cmd[300];

@@ -30,6 +30,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include "daemon_log.h"
 #include "monotonic.h"
 
 static volatile sig_atomic_t stop_requested;
@@ -320,6 +321,17 @@ static int parse_args(int argc, char **argv, cv_daemon_config *cfg, run_job *run
   return 0;
 }
 
+/* A round of the loop that kept workers and HTTP clients waiting this long
+ * is logged with where the time went: the loop is the daemon's one thread
+ * for both, so a stall anywhere shows up as latency everywhere. */
+#define SLOW_ROUND_S 0.1
+
+static void report_slow_round(double workers_s, double http_s, double jobs_s) {
+  if (workers_s + http_s + jobs_s < SLOW_ROUND_S) return;
+  cv__daemon_log("slow loop round: %.0f ms (workers %.0f, HTTP %.0f, jobs %.0f)",
+                 1e3 * (workers_s + http_s + jobs_s), 1e3 * workers_s, 1e3 * http_s, 1e3 * jobs_s);
+}
+
 static int make_dir(const char *path) { return mkdir(path, 0700) == 0 || errno == EEXIST ? 0 : -1; }
 
 int main(int argc, char **argv) {
@@ -424,8 +436,12 @@ int main(int argc, char **argv) {
       cv_error_set(&err, CV_EIO, NULL, 0, "poll failed: %s", strerror(errno));
       goto fail;
     }
+    double polled = cv__monotonic_seconds();
     cv_http_api_run(api);
-    cv_jobs_poll(jobs, (uint64_t)(cv__monotonic_seconds() * 1000.0));
+    double served = cv__monotonic_seconds();
+    cv_jobs_poll(jobs, (uint64_t)(served * 1000.0));
+    report_slow_round(cv_worker_server_round_seconds(server), served - polled,
+                      cv__monotonic_seconds() - served);
     if (job && !cv_jobs_active(jobs, job)) break;
   }
   if (job && !cv_jobs_active(jobs, job)) {

@@ -4,8 +4,10 @@
  * on a thread of its own, so the coordinator keeps serving workers and
  * HTTP while a pass is analysed. Every job, pass, unit and result is kept
  * in the store (cv_store.h) and the merged frame is checkpointed after
- * every farm pass, so a restarted daemon resumes each unfinished job from
- * its last checkpoint and decides exactly as it would have.
+ * every farm pass (written and synced on the analysis thread, from a
+ * snapshot when the farm merges on), so a restarted daemon resumes each
+ * unfinished job from its last checkpoint and decides exactly as it would
+ * have.
  *
  * Driven from the daemon's loop: cv_jobs_poll applies what the analysis
  * thread finished. Not thread-safe otherwise (one loop thread). */

@@ -56,6 +56,12 @@ size_t cv_merge_held(const cv_merge *m);
 /* The merged frame (borrowed; changes with every merge). */
 const cv_moments *cv_merge_frame(const cv_merge *m);
 
+/* A copy of the frame and its tiles' sample counts (not the held results)
+ * in a new merge (*out, cv_merge_free): what a checkpoint writes, taken in
+ * the time of a memory copy so the file can be written elsewhere while the
+ * original merges on. Returns 0 or CV_ENOMEM (with err). */
+int cv_merge_snapshot(const cv_merge *m, cv_merge **out, cv_error *err);
+
 /* Writes the frame and its tiles' sample counts (not the held results: a
  * checkpoint is taken between passes, when none are) to path atomically:
  * a temporary file in the same folder, fsync, rename, fsync of the folder;

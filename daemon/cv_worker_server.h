@@ -39,6 +39,10 @@ void cv_worker_server_free(cv_worker_server *s);
  * workers. Returns 0, or CV_EIO if poll itself failed. */
 int cv_worker_server_poll(cv_worker_server *s, int timeout_ms);
 
+/* How long the last cv_worker_server_poll worked after its wait (reading,
+ * merging, answering): what it kept the daemon's loop from other work. */
+double cv_worker_server_round_seconds(const cv_worker_server *s);
+
 /* The port the server listens on (useful after port 0). */
 uint16_t cv_worker_server_port(const cv_worker_server *s);
 

@@ -106,9 +106,12 @@ static void fail_job(cv_jobs *js, job *j, const char *why) {
   cv__job_store_logged(js, j);
 }
 
-/* The frame to disk, atomically (cv_merge_checkpoint_write), before the
- * store's row says the job got there: a crash between the two leaves a
- * checkpoint ahead of the row, which resume handles. */
+/* The frame to disk, atomically (cv_merge_checkpoint_write). The store's
+ * row may be ahead of it (a mid-pass checkpoint is written after the row,
+ * on the analysis thread) or behind it (a crash between the two): resume
+ * takes the samples from the checkpoint and only the decisions (planned
+ * end, analysed passes) from the store, so either way it goes on from a
+ * state the uninterrupted run passed through. */
 static void write_checkpoint(const job *j, const cv_merge *m, uint32_t pass, uint32_t spp) {
   char path[4400];
   cv_error err = {0};
@@ -182,12 +185,35 @@ static void analyse(job *j) {
   if (rc) cv_error_format(&err, j->analysis_error, sizeof j->analysis_error);
 }
 
+/* Mid-pass checkpoints go first: they are older than any queued pass of
+ * their job (a job has none out while its pass is analysed), and a restart
+ * must never find an older checkpoint than the one written last. Called
+ * and returning with js->mu held. */
+static void write_pending_checkpoints(cv_jobs *js) {
+  while (js->num_checkpoints) {
+    job *j = js->checkpoints[0];
+    memmove(js->checkpoints, js->checkpoints + 1, --js->num_checkpoints * sizeof *js->checkpoints);
+    cv_merge *copy = j->pending_checkpoint;
+    uint32_t pass = j->pending_pass, spp = j->pending_spp;
+    j->pending_checkpoint = NULL;
+    pthread_mutex_unlock(&js->mu);
+    write_checkpoint(j, copy, pass, spp);
+    cv_merge_free(copy);
+    pthread_mutex_lock(&js->mu);
+  }
+}
+
 static void *analysis_main(void *arg) {
   cv_jobs *js = arg;
   pthread_mutex_lock(&js->mu);
   for (;;) {
-    while (!js->num_queue && !js->quit) pthread_cond_wait(&js->wake, &js->mu);
-    if (!js->num_queue) break;
+    while (!js->num_queue && !js->num_checkpoints && !js->quit)
+      pthread_cond_wait(&js->wake, &js->mu);
+    write_pending_checkpoints(js);
+    if (!js->num_queue) {
+      if (js->quit) break;
+      continue;
+    }
     job *j = js->queue[0];
     memmove(js->queue, js->queue + 1, --js->num_queue * sizeof *js->queue);
     pthread_mutex_unlock(&js->mu);
@@ -211,6 +237,28 @@ void cv__job_queue_analysis(cv_jobs *js, job *j, const cv_moments *frame) {
   pthread_mutex_unlock(&js->mu);
 }
 
+/* A mid-pass checkpoint: the farm merges on at once, so a snapshot (a
+ * memory copy, on this thread) goes to the analysis thread, which writes
+ * and syncs it (for a 2-megapixel frame, 350 MB: seconds this loop would
+ * not serve workers or HTTP). Without memory for the copy it is written
+ * here. */
+static void queue_checkpoint(cv_jobs *js, job *j, const cv_merge *m, uint32_t pass, uint32_t spp) {
+  cv_merge *copy = NULL;
+  if (cv_merge_snapshot(m, &copy, NULL)) {
+    write_checkpoint(j, m, pass, spp);
+    return;
+  }
+  pthread_mutex_lock(&js->mu);
+  cv_merge *older = j->pending_checkpoint;
+  if (!older) js->checkpoints[js->num_checkpoints++] = j;
+  j->pending_checkpoint = copy;
+  j->pending_pass = pass;
+  j->pending_spp = spp;
+  pthread_cond_signal(&js->wake);
+  pthread_mutex_unlock(&js->mu);
+  cv_merge_free(older); /* superseded before it was written */
+}
+
 /* ---- the farm's callbacks ---- */
 
 static void on_farm_pass(void *user, uint64_t job_id, uint32_t pass, uint32_t spp,
@@ -229,8 +277,7 @@ static void on_farm_pass(void *user, uint64_t job_id, uint32_t pass, uint32_t sp
     j->checkpoint_pass = pass;
     cv__job_queue_analysis(js, j, cv_merge_frame(m));
   } else {
-    /* Mid-pass the farm merges on at once: written here, while it holds. */
-    write_checkpoint(j, m, pass, spp);
+    queue_checkpoint(js, j, m, pass, spp);
   }
   cv__job_store_logged(js, j);
 }
@@ -338,7 +385,7 @@ void cv_jobs_free(cv_jobs *js) {
   if (!js) return;
   pthread_mutex_lock(&js->mu);
   js->quit = 1;
-  js->num_queue = 0; /* queued analyses are redone after a restart */
+  js->num_queue = 0; /* queued analyses are redone after a restart; checkpoints are written */
   pthread_cond_signal(&js->wake);
   pthread_mutex_unlock(&js->mu);
   if (js->thread_started) pthread_join(js->thread, NULL);
@@ -346,14 +393,11 @@ void cv_jobs_free(cv_jobs *js) {
   cv_farm_on_pass(js->cfg.farm, NULL, NULL);
   cv_farm_on_unit(js->cfg.farm, NULL, NULL);
   cv_farm_on_job_failed(js->cfg.farm, NULL, NULL);
-  for (size_t i = 0; i < js->num_jobs; i++) {
-    cv_pass_loop_release(js->jobs[i]->loop);
-    free(js->jobs[i]->history);
-    free(js->jobs[i]);
-  }
+  for (size_t i = 0; i < js->num_jobs; i++) cv__job_drop(js->jobs[i]);
   free(js->jobs);
   free(js->queue);
   free(js->done);
+  free(js->checkpoints);
   free(js->units);
   free(js->workers);
   pthread_mutex_destroy(&js->mu);
@@ -406,8 +450,10 @@ int cv__jobs_reserve(cv_jobs *js, cv_error *err) {
     if (q) js->queue = q;
     job **d = q ? realloc(js->done, cap * sizeof *d) : NULL;
     if (d) js->done = d;
+    job **c = d ? realloc(js->checkpoints, cap * sizeof *c) : NULL;
+    if (c) js->checkpoints = c;
     pthread_mutex_unlock(&js->mu);
-    if (!q || !d) return cv_error_set(err, CV_ENOMEM, NULL, 0, "out of memory");
+    if (!q || !d || !c) return cv_error_set(err, CV_ENOMEM, NULL, 0, "out of memory");
     js->cap_jobs = cap;
   }
   return CV_OK;
@@ -439,6 +485,7 @@ int cv__job_new(cv_jobs *js, const cv_job_spec *spec, uint64_t id, job **out, cv
 }
 
 void cv__job_drop(job *j) {
+  cv_merge_free(j->pending_checkpoint);
   cv_pass_loop_release(j->loop);
   free(j->history);
   free(j);

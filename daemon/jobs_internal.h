@@ -43,6 +43,10 @@ typedef struct job {
   const cv_moments *frame;
   const cv_merge *checkpoint; /* to write first, or NULL */
   uint32_t checkpoint_pass;
+  /* A mid-pass checkpoint for the analysis thread to write (a snapshot it
+   * owns; under cv_jobs.mu): the newest replaces one not yet written. */
+  cv_merge *pending_checkpoint;
+  uint32_t pending_pass, pending_spp;
   double render_seconds;
   int analysis_rc;
   char analysis_error[CV_ERROR_MESSAGE_MAX + 300];
@@ -68,6 +72,8 @@ struct cv_jobs {
   pthread_cond_t wake;
   job **queue, **done;
   size_t num_queue, num_done, cap_lists;
+  job **checkpoints; /* jobs with a pending_checkpoint, oldest first */
+  size_t num_checkpoints;
   int quit;
   /* Units merged and not yet in the store. */
   cv_store_unit *units;

@@ -73,6 +73,17 @@ void cv_merge_free(cv_merge *m) {
   free(m);
 }
 
+int cv_merge_snapshot(const cv_merge *m, cv_merge **out, cv_error *err) {
+  cv_merge *copy;
+  int rc = cv_merge_new(m->width, m->height, m->tile, &copy, err);
+  if (rc) return rc;
+  memcpy(copy->merged, m->merged, (size_t)m->tiles_x * m->tiles_y * sizeof *m->merged);
+  memcpy(copy->frame.pixels, m->frame.pixels,
+         (size_t)m->width * m->height * sizeof *m->frame.pixels);
+  *out = copy;
+  return CV_OK;
+}
+
 /* The tile index of rect, if it is exactly one tile of the grid. */
 static int tile_of(const cv_merge *m, const cv_moments *r, size_t *index) {
   if (r->x0 < 0 || r->y0 < 0 || (uint32_t)r->x0 % m->tile || (uint32_t)r->y0 % m->tile) return 0;

@@ -64,6 +64,7 @@ struct cv_worker_server {
   cv_worker_event_cb on_worker;
   void *on_worker_user;
   size_t next_reader; /* where the next round starts reading */
+  double round_work_s; /* the last poll's time after the wait */
 };
 
 void cv_worker_server_on_worker(cv_worker_server *s, cv_worker_event_cb cb, void *user) {
@@ -546,6 +547,7 @@ int cv_worker_server_poll(cv_worker_server *s, int timeout_ms) {
   int n = poll(s->fds, polled + 1, timeout_ms);
   if (n < 0 && errno != EINTR) return CV_EIO;
   uint64_t now = now_ms();
+  double woke = cv__monotonic_seconds();
   /* A round reads for at most READ_BUDGET_S, starting after where the last
    * one stopped: with many workers sending results at once, the daemon's
    * loop still comes round to HTTP every few ms, and every worker gets its
@@ -588,8 +590,11 @@ int cv_worker_server_poll(cv_worker_server *s, int timeout_ms) {
     }
     i++;
   }
+  s->round_work_s = cv__monotonic_seconds() - woke;
   return CV_OK;
 }
+
+double cv_worker_server_round_seconds(const cv_worker_server *s) { return s->round_work_s; }
 
 void cv_worker_server_cancel_units(cv_worker_server *s, const cv_unit *units, size_t count) {
   cv_wire_msg m;

@@ -215,6 +215,22 @@ static void test_checkpoints(void) {
   snprintf(tmp, sizeof tmp, "%s.tmp.%ld", path, (long)getpid());
   ASSERT_TRUE(!cv_test_file_exists(tmp));
 
+  /* A snapshot is the same frame and counts, and stays so while the
+   * original merges on; its checkpoint is the same file. */
+  cv_merge *snap;
+  ASSERT_OK(cv_merge_snapshot(m, &snap, &err));
+  ASSERT_TRUE(same_frame(m, snap));
+  ASSERT_EQ(cv_merge_held(snap), 0u);
+  char snap_path[600];
+  snprintf(snap_path, sizeof snap_path, "%s/snapshot.ckpt", dir);
+  ASSERT_OK(cv_merge_checkpoint_write(snap, snap_path, &err));
+  size_t size_a, size_b;
+  unsigned char *file_a = cv_test_read_file(path, &size_a);
+  unsigned char *file_b = cv_test_read_file(snap_path, &size_b);
+  ASSERT_TRUE(file_a && file_b && size_a == size_b && memcmp(file_a, file_b, size_a) == 0);
+  free(file_a);
+  free(file_b);
+
   cv_merge *back;
   ASSERT_OK(cv_merge_checkpoint_read(path, &back, &err));
   ASSERT_TRUE(same_frame(m, back));
@@ -234,6 +250,9 @@ static void test_checkpoints(void) {
   }
   ASSERT_TRUE(same_frame(m, back));
   cv_merge_free(back);
+  ASSERT_TRUE(!same_frame(m, snap));
+  ASSERT_EQ(cv_merge_frame_samples(snap), 2 * SPR);
+  cv_merge_free(snap);
 
   /* Corruption: one flipped byte anywhere; truncation; a trailing byte; a
    * foreign file; a missing one. */
