@@ -33,3 +33,8 @@ run_target('bench-ingest', command: [bench_ingest_exe])
 # (one render thread each): wall times, speed-up, identical files.
 run_target('bench-farm', command: [files('farm_scaling.sh'), meson.project_build_root()],
   depends: [converged_exe, worker_exe])
+
+# `ninja -C build bench-upload`: HTTP latency while scene uploads are
+# checked (on the upload thread), next to each upload's time.
+run_target('bench-upload', command: [files('upload_latency.sh'), meson.project_build_root()],
+  depends: [converged_exe])

@@ -7,6 +7,7 @@
 
 #include "cv_image.h"
 #include "cv_scene_upload.h"
+#include "upload_queue.h"
 
 #include <arpa/inet.h>
 #include <errno.h>
@@ -29,6 +30,8 @@ struct cv_http_api {
   cv_http_api_config cfg;
   uint16_t port;
   uint64_t requests;
+  cv__upload_queue *uploads;
+  char scenes_dir[4200];
 };
 
 /* ---- responses ---- */
@@ -75,7 +78,8 @@ typedef struct request {
   char *body;
   size_t len, cap, limit;
   int too_big;
-  int unauthorized; /* a write without the token: its body is drained, not kept */
+  int unauthorized;      /* a write without the token: its body is drained, not kept */
+  cv__upload_task *task; /* a scene upload being checked (its connection suspended) */
 } request;
 
 static void request_done(void *cls, struct MHD_Connection *c, void **state,
@@ -84,7 +88,10 @@ static void request_done(void *cls, struct MHD_Connection *c, void **state,
   (void)c;
   (void)why;
   request *r = *state;
-  if (r) free(r->body);
+  if (r) {
+    free(r->body);
+    free(r->task);
+  }
   free(r);
   *state = NULL;
 }
@@ -213,43 +220,58 @@ static enum MHD_Result get_output(cv_http_api *a, struct MHD_Connection *c, uint
 
 /* POST /api/scenes: a .glb or a tar of a scene folder, checked whole
  * (cv_scene_upload_store) before it is stored and registered with the
- * farm; 201 for a new scene, 200 for one stored already. */
-static enum MHD_Result post_scene(cv_http_api *a, struct MHD_Connection *c, const request *r) {
-  const char *type = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Content-Type");
-  const char *kind = NULL;
-  if (type && strncmp(type, "model/gltf-binary", 17) == 0) kind = "glb";
-  if (type &&
-      (strncmp(type, "application/x-tar", 17) == 0 || strncmp(type, "application/tar", 15) == 0))
-    kind = "tar";
-  if (!kind)
-    return send_error(c, MHD_HTTP_UNSUPPORTED_MEDIA_TYPE,
-                      "a scene is a .glb (Content-Type: model/gltf-binary) or a tar of an OBJ or "
-                      "glTF folder (Content-Type: application/x-tar)");
-  char dir[4200];
-  snprintf(dir, sizeof dir, "%s/scenes", a->cfg.state_dir);
-  static cv_scene_upload_result up;
-  cv_error err = {0};
+ * farm; 201 for a new scene, 200 for one stored already. The check runs on
+ * the upload thread with the connection suspended; this is called again
+ * when it is resumed, with the task finished. */
+static enum MHD_Result post_scene(cv_http_api *a, struct MHD_Connection *c, request *r) {
+  if (!r->task) {
+    const char *type = MHD_lookup_connection_value(c, MHD_HEADER_KIND, "Content-Type");
+    const char *kind = NULL;
+    if (type && strncmp(type, "model/gltf-binary", 17) == 0) kind = "glb";
+    if (type &&
+        (strncmp(type, "application/x-tar", 17) == 0 || strncmp(type, "application/tar", 15) == 0))
+      kind = "tar";
+    if (!kind)
+      return send_error(c, MHD_HTTP_UNSUPPORTED_MEDIA_TYPE,
+                        "a scene is a .glb (Content-Type: model/gltf-binary) or a tar of an OBJ "
+                        "or glTF folder (Content-Type: application/x-tar)");
+    r->task = calloc(1, sizeof *r->task);
+    if (!r->task) return MHD_NO;
+    *r->task = (cv__upload_task){.scenes_dir = a->scenes_dir,
+                                 .data = r->body ? r->body : "",
+                                 .len = r->len,
+                                 .kind = kind,
+                                 .max_bytes = a->cfg.max_upload_bytes,
+                                 .owner = c};
+    MHD_suspend_connection(c);
+    cv__upload_queue_submit(a->uploads, r->task);
+    return MHD_YES;
+  }
+  const cv__upload_task *t = r->task;
+  const cv_scene_upload_result *up = &t->result;
+  cv_error err = t->err;
   char buf[CV_ERROR_MESSAGE_MAX + 300];
-  int rc = cv_scene_upload_store(dir, r->body ? r->body : "", r->len, kind, a->cfg.max_upload_bytes,
-                                 &up, &err);
+  int rc = t->rc;
+  if (rc == CV_EINTERNAL)
+    return send_error(c, MHD_HTTP_SERVICE_UNAVAILABLE, cv_error_format(&err, buf, sizeof buf));
   unsigned char hash[CV_WIRE_HASH_BYTES];
-  if (!rc) rc = cv_farm_add_scene(a->cfg.farm, up.blob_path, up.entry, hash, &err);
-  cv_store_scene row = {up.hex, up.entry, up.blob_path, up.bytes, kind, 0};
+  if (!rc) rc = cv_farm_add_scene(a->cfg.farm, up->blob_path, up->entry, hash, &err);
+  cv_store_scene row = {up->hex, up->entry, up->blob_path, up->bytes, t->kind, 0};
   struct timespec ts;
   clock_gettime(CLOCK_REALTIME, &ts);
   row.created_ms = (int64_t)ts.tv_sec * 1000 + ts.tv_nsec / 1000000;
   if (!rc) rc = cv_store_scene_put(a->cfg.store, &row, &err);
   if (rc) return send_error(c, status_of(rc), cv_error_format(&err, buf, sizeof buf));
-  json_t *bounds = json_pack("[[f,f,f],[f,f,f]]", up.info.bounds_min[0], up.info.bounds_min[1],
-                             up.info.bounds_min[2], up.info.bounds_max[0], up.info.bounds_max[1],
-                             up.info.bounds_max[2]);
+  json_t *bounds = json_pack("[[f,f,f],[f,f,f]]", up->info.bounds_min[0], up->info.bounds_min[1],
+                             up->info.bounds_min[2], up->info.bounds_max[0], up->info.bounds_max[1],
+                             up->info.bounds_max[2]);
   return send_json(
-      c, up.existed ? MHD_HTTP_OK : MHD_HTTP_CREATED,
-      json_pack("{s:s, s:s, s:I, s:s, s:I, s:i, s:i, s:i, s:I, s:o}", "scene", up.hex, "kind", kind,
-                "bytes", (json_int_t)up.bytes, "entry", up.entry, "triangles",
-                (json_int_t)up.info.triangles, "meshes", (int)up.info.meshes, "materials",
-                (int)up.info.materials, "lights", (int)up.info.punctual_lights,
-                "emissive_triangles", (json_int_t)up.info.emissive_triangles, "bounds", bounds));
+      c, up->existed ? MHD_HTTP_OK : MHD_HTTP_CREATED,
+      json_pack("{s:s, s:s, s:I, s:s, s:I, s:i, s:i, s:i, s:I, s:o}", "scene", up->hex, "kind",
+                t->kind, "bytes", (json_int_t)up->bytes, "entry", up->entry, "triangles",
+                (json_int_t)up->info.triangles, "meshes", (int)up->info.meshes, "materials",
+                (int)up->info.materials, "lights", (int)up->info.punctual_lights,
+                "emissive_triangles", (json_int_t)up->info.emissive_triangles, "bounds", bounds));
 }
 
 /* 1 if the request carries the API token as a Bearer token. */
@@ -361,7 +383,7 @@ static enum MHD_Result handle(void *cls, struct MHD_Connection *c, const char *u
     *upload_size = 0;
     return MHD_YES;
   }
-  a->requests++;
+  if (!r->task) a->requests++; /* not again when a checked upload resumes */
   int get = strcmp(method, "GET") == 0, post = strcmp(method, "POST") == 0;
   int write = post && (strcmp(url, "/api/jobs") == 0 || strcmp(url, "/api/scenes") == 0 ||
                        (strncmp(url, "/api/jobs/", 10) == 0 && strstr(url, "/cancel")));
@@ -411,7 +433,7 @@ int cv_http_api_new(const cv_http_api_config *cfg, cv_http_api **out, cv_error *
     return cv_error_set(err, CV_EINVAL, listen, 0, "HTTP port must be 0 to 65535");
   struct sockaddr_storage ss;
   memset(&ss, 0, sizeof ss);
-  unsigned flags = MHD_USE_ERROR_LOG;
+  unsigned flags = MHD_USE_ERROR_LOG | MHD_ALLOW_SUSPEND_RESUME;
   size_t hl = strlen(host);
   if (hl >= 2 && host[0] == '[' && host[hl - 1] == ']') {
     host[hl - 1] = '\0';
@@ -432,6 +454,12 @@ int cv_http_api_new(const cv_http_api_config *cfg, cv_http_api **out, cv_error *
   if (!a) return cv_error_set(err, CV_ENOMEM, NULL, 0, "out of memory");
   a->cfg = *cfg;
   if (!a->cfg.max_upload_bytes) a->cfg.max_upload_bytes = CV_HTTP_DEFAULT_MAX_UPLOAD;
+  snprintf(a->scenes_dir, sizeof a->scenes_dir, "%s/scenes", cfg->state_dir);
+  int rc = cv__upload_queue_new(&a->uploads, err);
+  if (rc) {
+    free(a);
+    return rc;
+  }
   a->d = MHD_start_daemon(flags, (uint16_t)port, NULL, NULL, handle, a, MHD_OPTION_SOCK_ADDR,
                           (struct sockaddr *)&ss, MHD_OPTION_CONNECTION_LIMIT, (unsigned)256,
                           /* 512 KiB read per connection per loop round (the default 32 KiB
@@ -440,6 +468,7 @@ int cv_http_api_new(const cv_http_api_config *cfg, cv_http_api **out, cv_error *
                           MHD_OPTION_CONNECTION_TIMEOUT, (unsigned)30, MHD_OPTION_NOTIFY_COMPLETED,
                           request_done, NULL, MHD_OPTION_END);
   if (!a->d) {
+    cv__upload_queue_free(a->uploads);
     free(a);
     return cv_error_set(err, CV_EIO, listen, 0, "cannot serve HTTP there (address in use?)");
   }
@@ -449,14 +478,31 @@ int cv_http_api_new(const cv_http_api_config *cfg, cv_http_api **out, cv_error *
   return CV_OK;
 }
 
+/* Connections whose uploads were checked go on (their handler is called
+ * again in this MHD_run). */
+static void resume_checked_uploads(cv_http_api *a) {
+  for (cv__upload_task *t = cv__upload_queue_finished(a->uploads), *next; t; t = next) {
+    next = t->next;
+    MHD_resume_connection(t->owner);
+  }
+}
+
 void cv_http_api_run(cv_http_api *a) {
-  if (a) MHD_run(a->d);
+  if (!a) return;
+  resume_checked_uploads(a);
+  MHD_run(a->d);
 }
 
 uint16_t cv_http_api_port(const cv_http_api *a) { return a->port; }
 
 void cv_http_api_free(cv_http_api *a) {
   if (!a) return;
+  /* Suspended connections must be resumed before MHD stops: those waiting
+   * are refused (503), the one being checked is let finish. */
+  cv__upload_queue_stop(a->uploads);
+  resume_checked_uploads(a);
+  MHD_run(a->d);
   MHD_stop_daemon(a->d);
+  cv__upload_queue_free(a->uploads);
   free(a);
 }

@@ -69,7 +69,7 @@ store_dep = declare_dependency(link_with: store_lib, include_directories: daemon
 # thread, the store) and their JSON (job_spec.c) sit on top, then HTTP.
 farm_lib = static_library('cv_farm', 'farm.c', 'worker_server.c', 'job_spec.c', 'jobs.c',
   'jobs_resume.c', 'jobs_read.c',
-  'http_api.c', 'daemon_config.c', 'daemon_log.c', 'state_lock.c',
+  'http_api.c', 'upload_queue.c', 'daemon_config.c', 'daemon_log.c', 'state_lock.c',
   include_directories: daemon_inc,
   dependencies: [scheduler_dep, merge_dep, auth_dep, sodium_dep, microhttpd_dep, jansson_dep,
     image_dep, store_dep, outputs_dep, estimate_dep, scene_upload_dep, threads_dep])
