@@ -271,6 +271,7 @@ static int run(int workers) {
     return 1;
   }
   http_port = cv_http_api_port(api);
+  cv_worker_server_watch_fd(server, cv_http_api_wake_fd(api)); /* as converged does */
   stop = http_stop = 0;
   latencies lat = {0};
   pthread_t poller;

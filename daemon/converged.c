@@ -425,6 +425,7 @@ int main(int argc, char **argv) {
     if (cv_http_api_new(&hcfg, &api, &err)) goto fail;
     fprintf(stderr, "converged: serving HTTP on %s (http port %u)\n", cfg.http,
             cv_http_api_port(api));
+    cv_worker_server_watch_fd(server, cv_http_api_wake_fd(api));
   }
   signal(SIGINT, on_signal);
   signal(SIGTERM, on_signal);

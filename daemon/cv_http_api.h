@@ -43,6 +43,10 @@ void cv_http_api_run(cv_http_api *a);
 
 uint16_t cv_http_api_port(const cv_http_api *a);
 
+/* A descriptor that is readable when cv_http_api_run has work (a request
+ * came in), for the daemon's loop to poll; -1 where MHD has no epoll. */
+int cv_http_api_wake_fd(const cv_http_api *a);
+
 void cv_http_api_free(cv_http_api *a);
 
 #endif

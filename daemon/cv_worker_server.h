@@ -43,6 +43,11 @@ int cv_worker_server_poll(cv_worker_server *s, int timeout_ms);
  * merging, answering): what it kept the daemon's loop from other work. */
 double cv_worker_server_round_seconds(const cv_worker_server *s);
 
+/* Also ends cv_worker_server_poll's wait when fd is readable (the HTTP
+ * server's, so a request is answered at once, not after the wait); -1 for
+ * none. The fd is only polled, never read. */
+void cv_worker_server_watch_fd(cv_worker_server *s, int fd);
+
 /* The port the server listens on (useful after port 0). */
 uint16_t cv_worker_server_port(const cv_worker_server *s);
 

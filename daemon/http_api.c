@@ -434,6 +434,9 @@ int cv_http_api_new(const cv_http_api_config *cfg, cv_http_api **out, cv_error *
   struct sockaddr_storage ss;
   memset(&ss, 0, sizeof ss);
   unsigned flags = MHD_USE_ERROR_LOG | MHD_ALLOW_SUSPEND_RESUME;
+  /* One epoll fd for all of MHD's sockets: the daemon's loop polls it with
+   * the workers' (cv_http_api_wake_fd), so a request wakes it at once. */
+  if (MHD_is_feature_supported(MHD_FEATURE_EPOLL) == MHD_YES) flags |= MHD_USE_EPOLL;
   size_t hl = strlen(host);
   if (hl >= 2 && host[0] == '[' && host[hl - 1] == ']') {
     host[hl - 1] = '\0';
@@ -494,6 +497,12 @@ void cv_http_api_run(cv_http_api *a) {
 }
 
 uint16_t cv_http_api_port(const cv_http_api *a) { return a->port; }
+
+int cv_http_api_wake_fd(const cv_http_api *a) {
+  if (!a) return -1;
+  const union MHD_DaemonInfo *info = MHD_get_daemon_info(a->d, MHD_DAEMON_INFO_EPOLL_FD);
+  return info ? info->epoll_fd : -1;
+}
 
 void cv_http_api_free(cv_http_api *a) {
   if (!a) return;

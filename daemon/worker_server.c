@@ -63,8 +63,9 @@ struct cv_worker_server {
   struct pollfd *fds;
   cv_worker_event_cb on_worker;
   void *on_worker_user;
-  size_t next_reader; /* where the next round starts reading */
+  size_t next_reader;  /* where the next round starts reading */
   double round_work_s; /* the last poll's time after the wait */
+  int watch_fd;        /* another fd whose readiness ends the wait, or -1 */
 };
 
 void cv_worker_server_on_worker(cv_worker_server *s, cv_worker_event_cb cb, void *user) {
@@ -150,6 +151,7 @@ int cv_worker_server_new(const cv_worker_server_config *cfg, cv_farm *farm, cv_w
   s->cfg = *cfg;
   s->farm = farm;
   s->listen_fd = fd;
+  s->watch_fd = -1;
   s->port = bound;
   s->next_worker_id = 1;
   *out = s;
@@ -501,7 +503,7 @@ static void accept_all(cv_worker_server *s, uint64_t now) {
     if (s->num_conns == s->cap_conns) {
       size_t cap = s->cap_conns ? 2 * s->cap_conns : 16;
       conn *grown = realloc(s->conns, cap * sizeof *grown);
-      struct pollfd *fds = realloc(s->fds, (cap + 1) * sizeof *fds);
+      struct pollfd *fds = realloc(s->fds, (cap + 2) * sizeof *fds);
       if (fds) s->fds = fds;
       if (!grown || !fds) {
         if (grown) s->conns = grown;
@@ -533,7 +535,7 @@ static void accept_all(cv_worker_server *s, uint64_t now) {
 
 int cv_worker_server_poll(cv_worker_server *s, int timeout_ms) {
   if (!s->fds) {
-    s->fds = malloc(sizeof *s->fds);
+    s->fds = malloc(2 * sizeof *s->fds); /* the listener and the watched fd */
     if (!s->fds) return CV_ENOMEM;
   }
   s->fds[0] = (struct pollfd){s->listen_fd, POLLIN, 0};
@@ -543,8 +545,9 @@ int cv_worker_server_poll(cv_worker_server *s, int timeout_ms) {
     if (c->out_at < c->out.len || c->state == CLOSING) ev |= POLLOUT;
     s->fds[i + 1] = (struct pollfd){c->fd, ev, 0};
   }
-  size_t polled = s->num_conns;
-  int n = poll(s->fds, polled + 1, timeout_ms);
+  size_t polled = s->num_conns, nfds = polled + 1;
+  if (s->watch_fd >= 0) s->fds[nfds++] = (struct pollfd){s->watch_fd, POLLIN, 0};
+  int n = poll(s->fds, nfds, timeout_ms);
   if (n < 0 && errno != EINTR) return CV_EIO;
   uint64_t now = now_ms();
   double woke = cv__monotonic_seconds();
@@ -595,6 +598,8 @@ int cv_worker_server_poll(cv_worker_server *s, int timeout_ms) {
 }
 
 double cv_worker_server_round_seconds(const cv_worker_server *s) { return s->round_work_s; }
+
+void cv_worker_server_watch_fd(cv_worker_server *s, int fd) { s->watch_fd = fd; }
 
 void cv_worker_server_cancel_units(cv_worker_server *s, const cv_unit *units, size_t count) {
   cv_wire_msg m;
