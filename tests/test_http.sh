@@ -15,23 +15,34 @@ cleanup() {
 trap cleanup EXIT
 fail() { echo "FAIL: $*"; tail -n 20 "$work"/*.log; exit 1; }
 
-"$build/daemon/converged" --state "$work/state" --workers-listen 127.0.0.1:0 --http 127.0.0.1:0 \
-  --run-job cornell-box --spp 1000000 --width 64 --height 64 --tile 16 --unit-spp 4 \
-  --pass-spp 64 -o "$work/out.exr" 2>"$work/coord.log" &
-cpid=$!
-pids+=("$cpid")
-for _ in $(seq 100); do
-  grep -q 'http port' "$work/coord.log" && break
-  sleep 0.05
-done
-wport=$(sed -n 's/.*(port \([0-9]*\)).*/\1/p' "$work/coord.log" | head -1)
-hport=$(sed -n 's/.*(http port \([0-9]*\)).*/\1/p' "$work/coord.log" | head -1)
-[ -n "$wport" ] && [ -n "$hport" ] || fail "the coordinator did not start"
-api=http://127.0.0.1:$hport
-"$build/worker/converge-worker" --coordinator "127.0.0.1:$wport" --secret-file \
-  "$work/state/worker-secret" --threads 1 --cache "$work/cache" --name http-test --once \
-  2>"$work/worker.log" &
-pids+=("$!")
+# start_daemon LOG ARGS...: converged in the background, its worker port on
+# loopback; sets cpid, wport and, with --http among ARGS, hport and api.
+start_daemon() {
+  local log=$1; shift
+  local want='(port'
+  [[ " $* " == *" --http "* ]] && want='(http port'
+  "$build/daemon/converged" --workers-listen 127.0.0.1:0 "$@" 2>"$log" &
+  cpid=$!
+  pids+=("$cpid")
+  for _ in $(seq 100); do grep -q "$want" "$log" && break; sleep 0.05; done
+  wport=$(sed -n 's/.*(port \([0-9]*\)).*/\1/p' "$log" | head -1)
+  hport=$(sed -n 's/.*(http port \([0-9]*\)).*/\1/p' "$log" | head -1)
+  [ -n "$wport" ] || fail "the coordinator did not start: $(cat "$log")"
+  api=http://127.0.0.1:$hport
+}
+
+# start_worker LOG PORT STATE CACHE [ARGS...]: a converge-worker with one
+# render thread and the secret of the daemon on STATE.
+start_worker() {
+  local log=$1 port=$2 state=$3 cache=$4; shift 4
+  "$build/worker/converge-worker" --coordinator "127.0.0.1:$port" --secret-file \
+    "$state/worker-secret" --threads 1 --cache "$cache" "$@" 2>"$log" &
+  pids+=("$!")
+}
+
+start_daemon "$work/coord.log" --state "$work/state" --http 127.0.0.1:0 --run-job cornell-box \
+  --spp 1000000 --width 64 --height 64 --tile 16 --unit-spp 4 --pass-spp 64 -o "$work/out.exr"
+start_worker "$work/worker.log" "$wport" "$work/state" "$work/cache" --name http-test --once
 
 # request METHOD PATH EXPECTED_CODE [curl args...]: prints the body.
 request() {
@@ -81,14 +92,7 @@ wait "$cpid" || fail "the coordinator exited with an error after the cancel"
 grep -q 'job 1 cancelled' "$work/coord.log" || fail "no log of the cancel"
 # --- jobs submitted over HTTP (no --run-job): refused until valid, then run
 # by a worker and fetched; the file equals the --run-job render of the same job.
-"$build/daemon/converged" --state "$work/state2" --workers-listen 127.0.0.1:0 --http 127.0.0.1:0 \
-  2>"$work/coord2.log" &
-cpid=$!
-pids+=("$cpid")
-for _ in $(seq 100); do grep -q 'http port' "$work/coord2.log" && break; sleep 0.05; done
-wport=$(sed -n 's/.*(port \([0-9]*\)).*/\1/p' "$work/coord2.log" | head -1)
-hport=$(sed -n 's/.*(http port \([0-9]*\)).*/\1/p' "$work/coord2.log" | head -1)
-api=http://127.0.0.1:$hport
+start_daemon "$work/coord2.log" --state "$work/state2" --http 127.0.0.1:0
 token=$(cat "$work/state2/token")
 auth=(-H "Authorization: Bearer $token" -H 'Content-Type: application/json')
 # A second coordinator on the same state folder refuses to start (it would
@@ -136,15 +140,14 @@ request GET /api/jobs 200 | grep -q '"jobs":\[\]' || fail "a refused job was sto
 request POST /api/jobs 201 "${auth[@]}" --data "$job" | grep -q '"id":1' || fail "submit"
 request GET /api/jobs/1/result.exr 409 | grep -q 'when it is done' || fail "result before done"
 request GET /api/jobs/1/preview.png 409 | grep -q 'first analysed pass' || fail "preview before a pass"
-"$build/worker/converge-worker" --coordinator "127.0.0.1:$wport" --secret-file \
-  "$work/state2/worker-secret" --threads 1 --cache "$work/cache2" --name w2 2>"$work/worker2.log" &
-pids+=("$!")
+start_worker "$work/worker2.log" "$wport" "$work/state2" "$work/cache2" --name w2
 for _ in $(seq 400); do
   request GET /api/jobs/1 200 | grep -q '"state":"done"' && break
   sleep 0.05
 done
 request GET /api/jobs/1 200 | grep -q '"state":"done"' || fail "the submitted job did not finish"
 curl -s -f -o "$work/fetched.exr" "$api/api/jobs/1/result.exr" || fail "fetch"
+# The same job by --run-job, on a daemon of its own beside the HTTP one.
 "$build/daemon/converged" --state "$work/state3" --workers-listen 127.0.0.1:0 --run-job cornell-box \
   --spp 32 --width 64 --height 48 --tile 16 --unit-spp 8 --pass-spp 16 --seed 3 \
   -o "$work/direct.exr" 2>"$work/coord3.log" &
@@ -152,9 +155,7 @@ c3=$!
 pids+=("$c3")
 for _ in $(seq 100); do grep -q '(port' "$work/coord3.log" && break; sleep 0.05; done
 p3=$(sed -n 's/.*(port \([0-9]*\)).*/\1/p' "$work/coord3.log" | head -1)
-"$build/worker/converge-worker" --coordinator "127.0.0.1:$p3" --secret-file \
-  "$work/state3/worker-secret" --threads 1 --cache "$work/cache3" --once 2>/dev/null &
-pids+=("$!")
+start_worker /dev/null "$p3" "$work/state3" "$work/cache3" --once
 wait "$c3" || fail "the --run-job render failed"
 cmp "$work/fetched.exr" "$work/direct.exr" || fail "the fetched EXR differs from the --run-job one"
 curl -s -f -o "$work/preview.png" "$api/api/jobs/1/preview.png" || fail "preview"
@@ -262,17 +263,8 @@ done
 # does not) refuses the same scene with 413 ---
 kill "$cpid"
 wait "$cpid" || fail "the coordinator did not stop cleanly on SIGTERM"
-"$build/daemon/converged" --state "$work/state2" --workers-listen 127.0.0.1:0 --http 127.0.0.1:0 \
-  --max-upload-bytes 9500 2>"$work/coord2b.log" &
-cpid=$!
-pids+=("$cpid")
-for _ in $(seq 100); do grep -q 'http port' "$work/coord2b.log" && break; sleep 0.05; done
-wport=$(sed -n 's/.*(port \([0-9]*\)).*/\1/p' "$work/coord2b.log" | head -1)
-hport=$(sed -n 's/.*(http port \([0-9]*\)).*/\1/p' "$work/coord2b.log" | head -1)
-api=http://127.0.0.1:$hport
-"$build/worker/converge-worker" --coordinator "127.0.0.1:$wport" --secret-file \
-  "$work/state2/worker-secret" --threads 1 --cache "$work/cache2" --name w3 2>"$work/worker3.log" &
-pids+=("$!")
+start_daemon "$work/coord2b.log" --state "$work/state2" --http 127.0.0.1:0 --max-upload-bytes 9500
+start_worker "$work/worker3.log" "$wport" "$work/state2" "$work/cache2" --name w3
 [ "$(request GET /api/jobs 200 | grep -o '"state":"done"' | wc -l)" = 6 ] ||
   fail "the restarted daemon does not list the 6 done jobs: $(cat "$work/body")"
 curl -s -f -o "$work/refetched.exr" "$api/api/jobs/1/result.exr" || fail "fetch after a restart"
