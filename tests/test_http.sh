@@ -330,6 +330,8 @@ request GET /api/jobs/$fid 200 | grep -q '"state":"failed".*"error":"the workers
   fail "the unrenderable job did not fail with the reason: $(cat "$work/body")"
 grep -q '"unit_failures":[3-9].*"workers_excluded":[1-9]' "$work/body" ||
   fail "the failed job does not count its workers' failures: $(cat "$work/body")"
+request GET /metrics 200 | grep -q '^converged_unit_failures_total [3-9]' ||
+  fail "metrics: unit failures"
 request GET /api/jobs/$fid/result.exr 409 >/dev/null
 # A job cancelled after its first analysed pass keeps that pass as its
 # result (denoised, with its estimate), saying it was cancelled.
