@@ -36,6 +36,9 @@ c_tests += [['test_job_spec', 'unit', [farm_dep], 30]]
 c_tests += [['test_scheduler', 'unit', [scheduler_dep], 120]]
 c_tests += [['test_store', 'unit', [store_dep], 60]]
 
+# --- the worker program (worker/inflight.c: how many units it holds) ---
+c_tests += [['test_inflight', 'unit', [inflight_dep], 30]]
+
 # --- renderer core (worker/: integrator, BSDF, lights, environment) ---
 c_tests += [['test_bsdf', 'unit', [], 60]]
 c_tests += [['test_determinism', 'unit', [], 60]]

@@ -11,7 +11,12 @@ render_lib = static_library('cv_render',
                  threads_dep, m_dep])
 render_dep = declare_dependency(link_with: render_lib, include_directories: worker_inc,
   dependencies: [proto_dep, image_dep, embree_dep, threads_dep, m_dep])
+# How many units the worker holds: a pure rule, a library of its own so
+# tests/test_inflight.c can call it.
+inflight_lib = static_library('cv_inflight', 'inflight.c', dependencies: [m_dep])
+inflight_dep = declare_dependency(link_with: inflight_lib, include_directories: worker_inc,
+  dependencies: [m_dep])
 # The converge-worker program: connects to the coordinator, renders units.
 worker_exe = executable('converge-worker',
-  'worker_main.c', 'worker_link.c', 'scene_cache.c',
-  dependencies: [render_dep, auth_dep, jansson_dep, threads_dep], install: true)
+  'worker_main.c', 'session.c', 'render_thread.c', 'worker_link.c', 'scene_cache.c',
+  dependencies: [render_dep, inflight_dep, auth_dep, jansson_dep, threads_dep], install: true)
