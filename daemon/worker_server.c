@@ -28,6 +28,12 @@
 
 #define HANDSHAKE_MS 10000
 #define CLOSING_MS 5000 /* a peer that does not take its last frames is cut off */
+/* After its last frame is out the connection is shut for writing and what
+ * the peer still sends is read and dropped until it closes, for at most
+ * this long: closing with its data unread would reset the connection, and
+ * a reset can destroy the BYE or ERROR it has not read yet (a worker
+ * sending results as the coordinator says BYE got a broken pipe). */
+#define LINGER_MS 1000
 #define READ_BUDGET_S 0.004
 #define WRITE_HIGH_WATER (4u << 20) /* stop streaming a scene above this */
 
@@ -45,7 +51,9 @@ typedef struct conn {
   uint16_t cores;
   unsigned char client_nonce[CV_WIRE_NONCE_BYTES], server_nonce[CV_WIRE_NONCE_BYTES];
   uint32_t wants; /* units asked for and not yet given */
-  uint64_t last_heard_ms, opened_ms, welcomed_ms, closing_ms;
+  uint64_t last_heard_ms, opened_ms, welcomed_ms, closing_ms, shut_ms;
+  int peer_closed; /* EOF or an error from it: nothing more to read or send */
+  int write_shut;  /* shutdown(SHUT_WR) done, lingering for the peer's close */
   /* A scene being streamed. */
   FILE *scene;
   unsigned char scene_hash[CV_WIRE_HASH_BYTES];
@@ -426,6 +434,7 @@ static void on_readable(cv_worker_server *s, conn *c, uint64_t now) {
   ssize_t got = recv(c->fd, buf, sizeof buf, 0);
   if (got == 0 || (got < 0 && errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR)) {
     c->state = CLOSING;
+    c->peer_closed = 1;
     c->out.len = c->out_at = 0; /* the peer is gone: nothing more to send */
     return;
   }
@@ -464,6 +473,7 @@ static void on_writable(conn *c) {
     if (n < 0) {
       if (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) return;
       c->state = CLOSING;
+      c->peer_closed = 1;
       c->out_at = c->out.len;
       return;
     }
@@ -542,7 +552,7 @@ int cv_worker_server_poll(cv_worker_server *s, int timeout_ms) {
   for (size_t i = 0; i < s->num_conns; i++) {
     conn *c = &s->conns[i];
     short ev = POLLIN;
-    if (c->out_at < c->out.len || c->state == CLOSING) ev |= POLLOUT;
+    if (c->out_at < c->out.len) ev |= POLLOUT;
     s->fds[i + 1] = (struct pollfd){c->fd, ev, 0};
   }
   size_t polled = s->num_conns, nfds = polled + 1;
@@ -587,7 +597,13 @@ int cv_worker_server_poll(cv_worker_server *s, int timeout_ms) {
       if (c->out_at < c->out.len) on_writable(c);
     }
     if (c->state == CLOSING && !c->closing_ms) c->closing_ms = now;
-    if (c->state == CLOSING && (c->out_at >= c->out.len || now - c->closing_ms > CLOSING_MS)) {
+    if (c->state == CLOSING && !c->peer_closed && !c->write_shut && c->out_at >= c->out.len) {
+      shutdown(c->fd, SHUT_WR);
+      c->write_shut = 1;
+      c->shut_ms = now;
+    }
+    if (c->state == CLOSING && (c->peer_closed || (c->write_shut && now - c->shut_ms > LINGER_MS) ||
+                                now - c->closing_ms > CLOSING_MS)) {
       close_conn(s, i);
       continue;
     }
