@@ -3,6 +3,7 @@
 
 #include "cv_wire.h"
 
+#include <float.h>
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
@@ -27,7 +28,11 @@ static int int_field(json_t *o, const char *key, long long lo, long long hi, lon
   return CV_OK;
 }
 
-/* [x, y, z] of finite numbers. */
+/* [x, y, z] of finite numbers. Checked as the float that is kept, not
+ * only as the double given: the normal form prints the float, and it must
+ * parse again to the same (1e30 is 1.0000000150e30 as a float, over a
+ * bound of 1e30 in double). The double is checked against FLT_MAX first: a
+ * conversion out of float's range is undefined. */
 static int vec3_field(json_t *o, const char *key, float out[3], int *present, cv_error *err) {
   json_t *v = json_object_get(o, key);
   if (!v) return CV_OK;
@@ -36,7 +41,7 @@ static int vec3_field(json_t *o, const char *key, float out[3], int *present, cv
   for (size_t i = 0; i < 3; i++) {
     json_t *e = json_array_get(v, i);
     double d = json_is_number(e) ? json_number_value(e) : NAN;
-    if (!isfinite(d) || fabs(d) > 1e30)
+    if (!isfinite(d) || fabs(d) > FLT_MAX || fabsf((float)d) > 1e30f)
       return cv_error_set(err, CV_EINVAL, "job", 0, "'camera.%s' must hold 3 finite numbers", key);
     out[i] = (float)d;
   }
@@ -70,9 +75,11 @@ static int parse_camera(json_t *c, cv_job_spec *s, cv_error *err) {
   json_t *fov = json_object_get(c, "fov");
   if (!rc && fov) {
     double d = json_is_number(fov) ? json_number_value(fov) : NAN;
-    if (!(d > 0.0 && d < 180.0))
+    /* As the float kept, too: 1e-50 would be 0 and 179.999999 180. */
+    if (!(d > 0.0 && d < 180.0 && (float)d > 0.0f && (float)d < 180.0f))
       rc = cv_error_set(err, CV_EINVAL, "job", 0, "'camera.fov' must be in (0, 180) degrees");
-    s->fov = (float)d;
+    else
+      s->fov = (float)d;
     s->has_fov = 1;
   }
   if (rc) return rc;

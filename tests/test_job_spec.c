@@ -107,6 +107,28 @@ static void test_jobs(void) {
   refused("{\"scene\":\"x\",\"spp\":4,\"camera\":{\"position\":[0,0,0],\"target\":[0,0,0]}}",
           "equals");
   refused("{\"scene\":\"x\",\"spp\":4,\"camera\":{\"zoom\":2}}", "unknown field 'camera.zoom'");
+  /* Bounds hold for the float that is kept (found by fuzz_job_spec): 1e30
+   * is accepted and its normal form (1.0000000150e30) parses again; a fov
+   * that rounds to 0 or 180 as a float is refused. */
+  round_trip(
+      "{\"scene\":\"x\",\"spp\":8,\"camera\":{\"position\":[1e30,0,0],"
+      "\"target\":[0,2,0],\"fov\":1}}");
+  refused(
+      "{\"scene\":\"x\",\"spp\":8,\"camera\":{\"position\":[1.0000001e30,0,0],"
+      "\"target\":[0,2,0]}}",
+      "camera.position");
+  refused(
+      "{\"scene\":\"x\",\"spp\":4,\"camera\":{\"position\":[0,0,1],\"target\":[0,0,0],"
+      "\"fov\":1e-50}}",
+      "camera.fov");
+  refused(
+      "{\"scene\":\"x\",\"spp\":4,\"camera\":{\"position\":[0,0,1],\"target\":[0,0,0],"
+      "\"fov\":179.999999}}",
+      "camera.fov");
+  refused(
+      "{\"scene\":\"x\",\"spp\":4,\"camera\":{\"position\":[0,0,1],\"target\":[0,0,0],"
+      "\"fov\":1e300}}",
+      "camera.fov");
   refused("{\"scene\":\"x\",\"spp\":4,\"environment\":\"moon\"}", "'environment'");
   refused("{\"scene\":\"x\",\"spp\":4,\"spp\":5}", "not valid JSON"); /* duplicate key */
 }
