@@ -111,7 +111,8 @@ test('test_estimate_gaussian', executable('test_estimate_gaussian', 'test_estima
 # in tests/data/fuzz/<name>. scripts/test.sh builds them in build-fuzz/.
 if get_option('fuzzers')
   fuzz_seconds = run_command('sh', '-c', 'echo ${CV_FUZZ_SECONDS:-60}', check: true).stdout().strip()
-  fuzz_targets = [['fuzz_wire', 'wire', [proto_dep]]]
+  fuzz_targets = [['fuzz_wire', 'wire', [proto_dep]], ['fuzz_tar', 'tar', [proto_dep]],
+    ['fuzz_job_spec', 'job_spec', [farm_dep]], ['fuzz_config', 'config', [farm_dep]]]
   fuzz_exes = []
   foreach f : fuzz_targets
     exe = executable(f[0], f[0] + '.c', include_directories: test_inc, dependencies: f[2],
