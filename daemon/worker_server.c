@@ -208,23 +208,17 @@ static void send_msg(conn *c, const cv_wire_msg *m) {
 
 /* Copies text into a fixed wire field, cut at its limit on purpose (an
  * error message longer than a frame allows loses its tail, not the frame). */
-static void copy_text(char *dst, size_t size, const char *src) {
-  size_t n = strnlen(src, size - 1);
-  memcpy(dst, src, n);
-  dst[n] = '\0';
-}
-
 /* Sends ERROR (or REFUSED during the handshake) and closes once written. */
 static void fail_conn(conn *c, int code, const char *message) {
   static cv_wire_msg m;
   memset(&m, 0, sizeof m);
   if (c->state == AWAIT_AUTH && code == CV_EINVAL) {
     m.type = CV_MSG_REFUSED;
-    copy_text(m.u.refused_reason, sizeof m.u.refused_reason, message);
+    cv_wire_text_copy(m.u.refused_reason, message);
   } else {
     m.type = CV_MSG_ERROR;
     m.u.error.code = code;
-    copy_text(m.u.error.message, sizeof m.u.error.message, message);
+    cv_wire_text_copy(m.u.error.message, message);
   }
   send_msg(c, &m);
   c->state = CLOSING;

@@ -61,6 +61,11 @@ typedef enum cv_wire_type {
 /* Static name of a message type ("HELLO"), "?" if unknown. */
 const char *cv_wire_type_name(uint32_t type);
 
+/* Copies text into a message's text field (CV_WIRE_TEXT_MAX + 1 bytes),
+ * cut to fit before a UTF-8 continuation byte, never inside a character:
+ * a reason longer than the wire allows still arrives as valid text. */
+void cv_wire_text_copy(char dst[CV_WIRE_TEXT_MAX + 1], const char *text);
+
 /* The largest payload a frame of this type may carry, 0 for an unknown
  * type. */
 uint32_t cv_wire_payload_limit(uint32_t type);

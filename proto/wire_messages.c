@@ -225,6 +225,16 @@ static int encode_body(const cv_wire_msg *m, cv_wire_buf *b, cv_error *err) {
   return cv_error_set(err, CV_EINVAL, "frame", 0, "unknown message type %u", m->type);
 }
 
+void cv_wire_text_copy(char dst[CV_WIRE_TEXT_MAX + 1], const char *text) {
+  size_t n = strlen(text);
+  if (n > CV_WIRE_TEXT_MAX) {
+    n = CV_WIRE_TEXT_MAX;
+    while (n > 0 && ((unsigned char)text[n] & 0xC0) == 0x80) n--;
+  }
+  memcpy(dst, text, n);
+  dst[n] = '\0';
+}
+
 int cv_wire_encode(const cv_wire_msg *msg, cv_wire_buf *out, cv_error *err) {
   uint32_t limit = cv_wire_payload_limit(msg->type);
   if (!limit && msg->type != CV_MSG_BYE)

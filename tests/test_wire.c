@@ -565,6 +565,30 @@ static int write_corpus(const char *dir) {
   return 0;
 }
 
+/* Message texts cut to fit the wire end on a character boundary. */
+static void test_text_copy(void) {
+  char dst[CV_WIRE_TEXT_MAX + 1];
+  cv_wire_text_copy(dst, "short");
+  ASSERT_TRUE(strcmp(dst, "short") == 0);
+  char text[CV_WIRE_TEXT_MAX + 16];
+  memset(text, 'a', sizeof text - 1);
+  text[sizeof text - 1] = '\0';
+  cv_wire_text_copy(dst, text);
+  ASSERT_EQ(strlen(dst), (size_t)CV_WIRE_TEXT_MAX);
+  /* A 3-byte character (U+20AC, the euro sign) across the limit is left
+   * out whole. */
+  memset(text, 'a', sizeof text - 1);
+  memcpy(text + CV_WIRE_TEXT_MAX - 1, "\xe2\x82\xac", 3);
+  cv_wire_text_copy(dst, text);
+  ASSERT_EQ(strlen(dst), (size_t)CV_WIRE_TEXT_MAX - 1);
+  ASSERT_EQ((unsigned char)dst[CV_WIRE_TEXT_MAX - 2], (unsigned)'a');
+  /* One that ends exactly at the limit is kept. */
+  memcpy(text + CV_WIRE_TEXT_MAX - 3, "\xe2\x82\xac", 3);
+  text[CV_WIRE_TEXT_MAX] = '\0';
+  cv_wire_text_copy(dst, text);
+  ASSERT_EQ(strlen(dst), (size_t)CV_WIRE_TEXT_MAX);
+}
+
 int main(int argc, char **argv) {
   if (argc == 3 && strcmp(argv[1], "--write-corpus") == 0) return write_corpus(argv[2]);
   test_round_trips();
@@ -574,6 +598,7 @@ int main(int argc, char **argv) {
   test_crc();
   test_limits();
   test_pixels();
+  test_text_copy();
   printf("test_wire: all passed\n");
   return 0;
 }

@@ -102,14 +102,7 @@ static int unit_failed(cv__session *s, uint64_t unit_id, int code, const char *m
   /* The wire takes only failure codes (< 0); a positive internal outcome
    * that got here is the worker's own fault. */
   m.u.unit_failed.code = code < 0 ? code : CV_EINTERNAL;
-  size_t n = strlen(message);
-  if (n > CV_WIRE_TEXT_MAX) {
-    n = CV_WIRE_TEXT_MAX;
-    /* Cut before a UTF-8 continuation byte, not inside a character. */
-    while (n > 0 && ((unsigned char)message[n] & 0xC0) == 0x80) n--;
-  }
-  memcpy(m.u.unit_failed.message, message, n);
-  m.u.unit_failed.message[n] = '\0';
+  cv_wire_text_copy(m.u.unit_failed.message, message);
   return send_msg(s, &m);
 }
 

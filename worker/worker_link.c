@@ -121,14 +121,7 @@ void cv__link_send_error(cv__link *l, int code, const char *message) {
   memset(&m, 0, sizeof m);
   m.type = CV_MSG_ERROR;
   m.u.error.code = code;
-  size_t n = strlen(message);
-  if (n > CV_WIRE_TEXT_MAX) {
-    n = CV_WIRE_TEXT_MAX;
-    /* Cut before a UTF-8 continuation byte, not inside a character. */
-    while (n > 0 && ((unsigned char)message[n] & 0xC0) == 0x80) n--;
-  }
-  memcpy(m.u.error.message, message, n);
-  m.u.error.message[n] = '\0';
+  cv_wire_text_copy(m.u.error.message, message);
   cv_error ignored = {0};
   cv__link_send(l, &m, &ignored);
 }
