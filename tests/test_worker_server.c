@@ -26,7 +26,13 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/socket.h>
+#include <time.h>
 #include <unistd.h>
+
+/* Long enough that a loaded machine (a sanitizer build, tests side by side)
+ * does not starve the good worker's heartbeats past it; the silent worker's
+ * test waits it out once. */
+#define LEASE_MS 1000
 
 static cv_worker_server *server;
 static cv_farm *farm;
@@ -284,12 +290,12 @@ static void test_bad_inputs(void) {
   expect_error(fd, &r, CV_MSG_ERROR, "the unit is");
 
   /* A worker that authenticates and then says nothing: dropped after its
-   * lease (300 ms here). The good worker heartbeats meanwhile. */
+   * lease (LEASE_MS here). The good worker heartbeats meanwhile. */
   fd = dial();
   ASSERT_EQ(handshake(fd, &secret, &r, &m), (uint32_t)CV_MSG_WELCOME);
   size_t before = cv_worker_server_workers(server);
   for (int i = 0; i < 8; i++) {
-    usleep(60 * 1000);
+    usleep(LEASE_MS * 1000 / 5); /* 8 of them: past the lease, whatever the rounds take */
     good_worker_still_served();
   }
   ASSERT_EQ(recv_msg(fd, &r, &m), (uint32_t)CV_MSG_ERROR);
@@ -385,20 +391,35 @@ static void on_job_failed(void *user, uint64_t job, const char *message) {
   snprintf(failed_message, sizeof failed_message, "%s", message);
 }
 
-/* Asserts fd gets no frame while the server runs for about ms; fd (which
- * holds nothing) and the good worker heartbeat meanwhile. */
-static void nothing_sent(int fd, int ms) {
+static double seconds_now(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* Asserts fd gets no frame while the server runs for ms; fd (which holds
+ * nothing) and the good worker heartbeat every 50 ms of the clock
+ * meanwhile, not every so many rounds: on a loaded machine rounds stretch,
+ * and a lease would run out. */
+static void nothing_sent(int fd, cv_wire_reader *r, int ms) {
   static cv_wire_msg hb;
   memset(&hb, 0, sizeof hb);
   hb.type = CV_MSG_HEARTBEAT;
-  for (int spins = 0; spins < ms; spins++) {
-    if (spins % 40 == 0) {
+  double start = seconds_now(), beat = -1.0;
+  for (double t = 0.0; t < 1e-3 * ms; t = seconds_now() - start) {
+    if (t - beat >= 0.05) {
       send_msg(fd, &hb);
       heartbeat_good_worker();
+      beat = t;
     }
     pump(1);
     struct pollfd p = {fd, POLLIN, 0};
-    if (poll(&p, 1, 0) > 0) CV_FAIL("the server sent a frame; none was due");
+    if (poll(&p, 1, 0) > 0) {
+      static cv_wire_msg m;
+      uint32_t type = recv_msg(fd, r, &m);
+      CV_FAIL("the server sent %s (%s); none was due", type ? cv_wire_type_name(type) : "a close",
+              type == CV_MSG_ERROR ? m.u.error.message : "");
+    }
   }
 }
 
@@ -432,7 +453,7 @@ static void test_job_fails(const cv_farm_job_spec *spec) {
   ASSERT_EQ(st.failed, 0);
   ASSERT_EQ(st.workers_excluded, 1u);
   request_one(fd);
-  nothing_sent(fd, 200); /* the only job with units excludes it */
+  nothing_sent(fd, &r, 200); /* the only job with units excludes it */
 
   /* The good worker fails the same unit three times too: no one is left. */
   static cv_wire_msg idle; /* fd holds nothing and says so meanwhile */
@@ -479,7 +500,7 @@ int main(void) {
   snprintf(scene_path, sizeof scene_path, "%s/cornell-box.builtin", dir);
   cv_test_write_file(scene_path, "cornell-box", 11);
 
-  ASSERT_OK(cv_farm_new(300, &farm, NULL));
+  ASSERT_OK(cv_farm_new(LEASE_MS, &farm, NULL));
   cv_farm_job_spec spec = {0};
   ASSERT_OK(cv_farm_add_scene(farm, scene_path, "cornell-box.builtin", spec.scene_hash, NULL));
   memcpy(scene_hash, spec.scene_hash, sizeof scene_hash);
@@ -493,7 +514,7 @@ int main(void) {
   spec.unit_spp = 1; /* plenty of units for every request */
   uint64_t job;
   ASSERT_OK(cv_farm_add_job(farm, &spec, &job, NULL));
-  cv_worker_server_config cfg = {"127.0.0.1:0", &secret, 50, 300, 64};
+  cv_worker_server_config cfg = {"127.0.0.1:0", &secret, 50, LEASE_MS, 64};
   cv_error err = {0};
   if (cv_worker_server_new(&cfg, farm, &server, &err)) CV_FAIL("server: %s", err.message);
   ASSERT_TRUE(cv_worker_server_port(server) != 0);
