@@ -38,3 +38,8 @@ run_target('bench-farm', command: [files('farm_scaling.sh'), meson.project_build
 # checked (on the upload thread), next to each upload's time.
 run_target('bench-upload', command: [files('upload_latency.sh'), meson.project_build_root()],
   depends: [converged_exe])
+
+# `ninja -C build bench-memory`: the coordinator's resident memory after
+# each of five jobs in a row (ended jobs keep no frames).
+run_target('bench-memory', command: [files('daemon_memory.sh'), meson.project_build_root()],
+  depends: [converged_exe, worker_exe])

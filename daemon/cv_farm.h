@@ -163,7 +163,7 @@ typedef struct cv_farm_job_status {
   uint32_t spp_merged; /* every pixel has at least this many */
   uint32_t pass;       /* 1-based */
   uint64_t units_merged, duplicates, reassigned;
-  uint32_t unit_failures; /* UNIT_FAILED reports counted against it, over its life */
+  uint32_t unit_failures;    /* UNIT_FAILED reports counted against it, over its life */
   uint32_t workers_excluded; /* workers given no more of its units (CV_FARM_WORKER_STRIKES) */
   /* Why it failed (the message of the unit failure that failed it), "" if
    * it has not. */
@@ -184,7 +184,16 @@ size_t cv_farm_job_ids(const cv_farm *f, uint64_t *ids, size_t max);
 int cv_farm_cancel_job(cv_farm *f, uint64_t job_id, cv_unit *leased, size_t max, size_t *count,
                        cv_error *err);
 
-/* The job's merged frame (borrowed; changes as results merge). */
+/* The job's merged frame (borrowed; changes as results merge); NULL once
+ * released (cv_farm_release_frame). */
 const cv_moments *cv_farm_job_frame(const cv_farm *f, uint64_t job_id);
+
+/* Frees the merged frame of a job that has ended (done with nothing more
+ * to come, cancelled or failed): a daemon runs job after job, and each
+ * frame is 168 bytes a pixel (350 MB at 2 megapixels). Its status keeps
+ * its sample count; cv_farm_job_frame is NULL and cv_farm_extend_job
+ * refuses after it. Returns 0, CV_ENOTFOUND, or CV_EINVAL for a job still
+ * rendering. */
+int cv_farm_release_frame(cv_farm *f, uint64_t job_id);
 
 #endif

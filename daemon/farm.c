@@ -31,6 +31,7 @@ typedef struct job {
   char last_failure[CV_WIRE_TEXT_MAX + 1]; /* the latest UNIT_FAILED's message */
   char error[CV_WIRE_TEXT_MAX + 1];        /* set when it fails */
   uint64_t units_merged;
+  uint32_t released_spp; /* the frame's samples when cv_farm_release_frame freed it */
   /* Workers' failures in a row on this job (a merged result of theirs
    * clears it); at CV_FARM_WORKER_STRIKES the worker is excluded from it.
    * Only workers that have failed it are here: a handful. */
@@ -512,6 +513,9 @@ int cv_farm_extend_job(cv_farm *f, uint64_t job_id, uint32_t spp, cv_error *err)
   job *j = find_job(f, job_id);
   if (!j)
     return cv_error_set(err, CV_ENOTFOUND, "job", 0, "no job %llu", (unsigned long long)job_id);
+  if (!j->merge)
+    return cv_error_set(err, CV_EINVAL, "job", 0, "job %llu has ended: its frame was released",
+                        (unsigned long long)job_id);
   if (!j->done || j->cancelled || j->failed || spp <= j->spec.spp || spp > CV_WIRE_MAX_SPP)
     return cv_error_set(err, CV_EINVAL, "job", 0, "job %llu (%s, %u spp) cannot go on to %u spp",
                         (unsigned long long)job_id,
@@ -540,7 +544,7 @@ int cv_farm_job_status_get(const cv_farm *f, uint64_t job_id, cv_farm_job_status
   for (size_t i = 0; i < j->num_strikes; i++)
     out->workers_excluded += j->strikes[i].count >= CV_FARM_WORKER_STRIKES;
   out->spp = j->spec.spp;
-  out->spp_merged = cv_merge_frame_samples(j->merge);
+  out->spp_merged = j->merge ? cv_merge_frame_samples(j->merge) : j->released_spp;
   out->pass = j->pass;
   out->units_merged = j->units_merged;
   out->duplicates = st.duplicates;
@@ -572,5 +576,17 @@ int cv_farm_cancel_job(cv_farm *f, uint64_t job_id, cv_unit *leased, size_t max,
 
 const cv_moments *cv_farm_job_frame(const cv_farm *f, uint64_t job_id) {
   const job *j = find_job(f, job_id);
-  return j ? cv_merge_frame(j->merge) : NULL;
+  return j && j->merge ? cv_merge_frame(j->merge) : NULL;
+}
+
+int cv_farm_release_frame(cv_farm *f, uint64_t job_id) {
+  job *j = find_job(f, job_id);
+  if (!j) return CV_ENOTFOUND;
+  if (!j->done && !j->cancelled && !j->failed) return CV_EINVAL;
+  if (j->merge) {
+    j->released_spp = cv_merge_frame_samples(j->merge);
+    cv_merge_free(j->merge);
+    j->merge = NULL;
+  }
+  return CV_OK;
 }

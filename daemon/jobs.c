@@ -94,6 +94,17 @@ static void flush_units(cv_jobs *js, uint64_t now_ms) {
   js->num_units = 0;
 }
 
+/* A job that has ended keeps its row, history and files, not its frames:
+ * the farm's merged frame and the pass loop's film and analysis go (about
+ * 250 bytes a pixel in all), or a daemon running job after job would hold
+ * every one it ever rendered. Nothing reads them once the job is over
+ * (results are files; late results are dropped before any merge). */
+static void release_ended(cv_jobs *js, job *j) {
+  (void)cv_farm_release_frame(js->cfg.farm, j->id);
+  cv_pass_loop_release(j->loop);
+  j->loop = NULL;
+}
+
 static void fail_job(cv_jobs *js, job *j, const char *why) {
   j->state = JOB_FAILED;
   j->finished_ms = cv__wall_ms();
@@ -104,6 +115,7 @@ static void fail_job(cv_jobs *js, job *j, const char *why) {
   j->error[n] = '\0';
   cv__daemon_log("job %" PRIu64 " failed: %s", j->id, why);
   cv__job_store_logged(js, j);
+  release_ended(js, j);
 }
 
 /* The frame to disk, atomically (cv_merge_checkpoint_write). The store's
@@ -619,6 +631,7 @@ static void apply_analysis(cv_jobs *js, job *j) {
                  " pass %zu: %u spp, relMSE %.3e +- %.1e, goal value %.3e +- %.1e: %s",
                  j->id, n, r->spp, r->relmse, r->relmse_se, r->goal_value, r->goal_se,
                  j->more ? "rendering on" : cv_stop_reason_name(j->stop));
+  if (cv__job_finished(j)) release_ended(js, j);
 }
 
 void cv_jobs_poll(cv_jobs *js, uint64_t now_ms) {
@@ -669,5 +682,6 @@ int cv_jobs_cancel(cv_jobs *js, uint64_t id, cv_unit *leased, size_t max, size_t
                      cv_error_format(&werr, buf, sizeof buf));
   }
   cv__job_store_logged(js, j);
+  release_ended(js, j);
   return CV_OK;
 }

@@ -138,6 +138,32 @@ static cv_farm *run(int workers, int chaos, uint64_t *job) {
   return f;
 }
 
+/* An ended job's frame can be freed; what is left still answers. */
+static void test_release_frame(void) {
+  uint64_t job, other;
+  cv_farm *f = run(1, 0, &job);
+  add_job(f, 0, &other);
+  cv_error err = {0};
+  ASSERT_EQ(cv_farm_release_frame(f, other), CV_EINVAL); /* still to render */
+  ASSERT_TRUE(cv_farm_job_frame(f, other) != NULL);
+  ASSERT_EQ(cv_farm_release_frame(f, 999), CV_ENOTFOUND);
+  ASSERT_OK(cv_farm_release_frame(f, job));
+  ASSERT_OK(cv_farm_release_frame(f, job)); /* twice is once */
+  ASSERT_TRUE(cv_farm_job_frame(f, job) == NULL);
+  cv_farm_job_status st;
+  ASSERT_OK(cv_farm_job_status_get(f, job, &st));
+  ASSERT_TRUE(st.done);
+  ASSERT_EQ(st.spp_merged, 20u);
+  ASSERT_EQ(cv_farm_extend_job(f, job, 40, &err), CV_EINVAL);
+  ASSERT_TRUE(strstr(err.message, "released") != NULL);
+  /* The other job is served as before. */
+  cv_msg_unit_assign a;
+  ASSERT_EQ(cv_farm_next(f, 1, 0, &a, 1), 1u);
+  ASSERT_EQ(a.job_id, other);
+  ASSERT_EQ(deliver(f, 1, &a), 1);
+  cv_farm_free(f);
+}
+
 static void test_bit_identical(void) {
   uint64_t j1, j3, jc;
   cv_farm *one = run(1, 0, &j1), *three = run(3, 0, &j3), *chaos = run(3, 1, &jc);
@@ -172,8 +198,7 @@ static cv_unit fail_one_leased[16];
 static cv_msg_unit_assign fail_one(cv_farm *f, uint64_t w, const char *why, size_t *count) {
   cv_msg_unit_assign a;
   ASSERT_EQ(cv_farm_next(f, w, 0, &a, 1), 1u);
-  ASSERT_OK(
-      cv_farm_unit_failed(f, w, a.unit_id, CV_EINVAL, why, fail_one_leased, 16, count, NULL));
+  ASSERT_OK(cv_farm_unit_failed(f, w, a.unit_id, CV_EINVAL, why, fail_one_leased, 16, count, NULL));
   return a;
 }
 
@@ -399,7 +424,6 @@ static void test_unit_failures(void) {
   test_no_renderer_left();
 }
 
-
 static void test_refusals(void) {
   uint64_t job;
   cv_farm *f = new_job(&job);
@@ -499,6 +523,7 @@ int main(void) {
   test_bit_identical();
   test_refusals();
   test_unit_failures();
+  test_release_frame();
   cv_scene_free(scene);
   cv_test_remove_tree(dir);
   printf("test_farm_flow: all passed\n");
