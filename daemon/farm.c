@@ -31,7 +31,10 @@ typedef struct job {
   char last_failure[CV_WIRE_TEXT_MAX + 1]; /* the latest UNIT_FAILED's message */
   char error[CV_WIRE_TEXT_MAX + 1];        /* set when it fails */
   uint64_t units_merged;
-  uint32_t released_spp; /* the frame's samples when cv_farm_release_frame freed it */
+  /* When cv_farm_release_frame freed the frame and left the scheduler: the
+   * frame's samples and the scheduler's counts, kept for its status. */
+  uint32_t released_spp;
+  uint64_t released_duplicates, released_reassigned;
   /* Workers' failures in a row on this job (a merged result of theirs
    * clears it); at CV_FARM_WORKER_STRIKES the worker is excluded from it.
    * Only workers that have failed it are here: a handful. */
@@ -547,8 +550,8 @@ int cv_farm_job_status_get(const cv_farm *f, uint64_t job_id, cv_farm_job_status
   out->spp_merged = j->merge ? cv_merge_frame_samples(j->merge) : j->released_spp;
   out->pass = j->pass;
   out->units_merged = j->units_merged;
-  out->duplicates = st.duplicates;
-  out->reassigned = st.reassigned;
+  out->duplicates = j->merge ? st.duplicates : j->released_duplicates;
+  out->reassigned = j->merge ? st.reassigned : j->released_reassigned;
   return CV_OK;
 }
 
@@ -584,9 +587,17 @@ int cv_farm_release_frame(cv_farm *f, uint64_t job_id) {
   if (!j) return CV_ENOTFOUND;
   if (!j->done && !j->cancelled && !j->failed) return CV_EINVAL;
   if (j->merge) {
+    cv_scheduler_job_stats st = {0};
+    (void)cv_scheduler_job_stats_get(f->sched, job_id, &st);
     j->released_spp = cv_merge_frame_samples(j->merge);
+    j->released_duplicates = st.duplicates;
+    j->released_reassigned = st.reassigned;
     cv_merge_free(j->merge);
     j->merge = NULL;
+    /* Out of the scheduler too: it walks its jobs for every unit it hands
+     * out, and a daemon's ended jobs only grow in number. Its late results
+     * are then unknown units, dropped as before. */
+    (void)cv_scheduler_cancel_job(f->sched, job_id, NULL, 0);
   }
   return CV_OK;
 }

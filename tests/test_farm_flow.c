@@ -141,8 +141,10 @@ static cv_farm *run(int workers, int chaos, uint64_t *job) {
 /* An ended job's frame can be freed; what is left still answers. */
 static void test_release_frame(void) {
   uint64_t job, other;
-  cv_farm *f = run(1, 0, &job);
+  cv_farm *f = run(3, 1, &job); /* with duplicates and units handed out again */
   add_job(f, 0, &other);
+  cv_farm_job_status before;
+  ASSERT_OK(cv_farm_job_status_get(f, job, &before));
   cv_error err = {0};
   ASSERT_EQ(cv_farm_release_frame(f, other), CV_EINVAL); /* still to render */
   ASSERT_TRUE(cv_farm_job_frame(f, other) != NULL);
@@ -154,6 +156,9 @@ static void test_release_frame(void) {
   ASSERT_OK(cv_farm_job_status_get(f, job, &st));
   ASSERT_TRUE(st.done);
   ASSERT_EQ(st.spp_merged, 20u);
+  ASSERT_EQ(st.duplicates, before.duplicates);
+  ASSERT_EQ(st.reassigned, before.reassigned);
+  ASSERT_EQ(st.units_merged, before.units_merged);
   ASSERT_EQ(cv_farm_extend_job(f, job, 40, &err), CV_EINVAL);
   ASSERT_TRUE(strstr(err.message, "released") != NULL);
   /* The other job is served as before. */
