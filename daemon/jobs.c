@@ -8,8 +8,8 @@
  * the loop thread reads only the job's own copies (history, state) until
  * cv_jobs_poll takes the job back. */
 #include "jobs_internal.h"
-#include "cv_array.h"
 
+#include "cv_array.h"
 #include "cv_files.h"
 #include "daemon_log.h"
 #include "cv_merge.h"
@@ -95,9 +95,9 @@ static void flush_units(cv_jobs *js, uint64_t now_ms) {
 }
 
 /* A job that has ended keeps its row, history and files, not its frames:
- * the farm's merged frame and the pass loop's film and analysis go (about
- * 250 bytes a pixel in all), or a daemon running job after job would hold
- * every one it ever rendered. Nothing reads them once the job is over
+ * the farm's merged frame and the pass loop's film and analysis go (230 MB
+ * for a 512x512 job, bench-memory), or a daemon running job after job
+ * would hold every one it ever rendered. Nothing reads them once the job is over
  * (results are files; late results are dropped before any merge). */
 static void release_ended(cv_jobs *js, job *j) {
   (void)cv_farm_release_frame(js->cfg.farm, j->id);

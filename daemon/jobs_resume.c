@@ -3,8 +3,8 @@
  * farm where their checkpoints stand, with their pass history, so their
  * decisions are the ones they would have made. */
 #include "jobs_internal.h"
-#include "cv_array.h"
 
+#include "cv_array.h"
 #include "daemon_log.h"
 #include "monotonic.h"
 

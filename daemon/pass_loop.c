@@ -1,7 +1,7 @@
 /* pass_loop.c: plan, analyse, decide (cv_pass_loop.h). */
 #include "cv_pass_loop.h"
-#include "cv_array.h"
 
+#include "cv_array.h"
 #include "monotonic.h"
 
 #include <math.h>
