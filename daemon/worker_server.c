@@ -206,8 +206,6 @@ static void send_msg(conn *c, const cv_wire_msg *m) {
   }
 }
 
-/* Copies text into a fixed wire field, cut at its limit on purpose (an
- * error message longer than a frame allows loses its tail, not the frame). */
 /* Sends ERROR (or REFUSED during the handshake) and closes once written. */
 static void fail_conn(conn *c, int code, const char *message) {
   static cv_wire_msg m;
@@ -274,10 +272,6 @@ static void stream_scene(conn *c) {
 
 /* ---- frames ---- */
 
-/* A unit the worker could not render: it goes to the next request, and a
- * job that fails with it has its other units cancelled on their holders.
- * A report for a unit the worker no longer holds is a late one, crossed
- * with an expiry or a cancel: logged and ignored, the session goes on. */
 /* Units of a job that failed, for UNIT_CANCEL to their holders; more are
  * cancelled too, just not told: their results drop. */
 static cv_unit failed_job_units[1024];
@@ -289,6 +283,10 @@ static void cancel_failed_job_units(cv_worker_server *s, size_t count) {
                                   count < FAILED_JOB_UNITS_MAX ? count : FAILED_JOB_UNITS_MAX);
 }
 
+/* A unit the worker could not render: it goes to the next request, and a
+ * job that fails with it has its other units cancelled on their holders.
+ * A report for a unit the worker no longer holds is a late one, crossed
+ * with an expiry or a cancel: logged and ignored, the session goes on. */
 static void unit_failed(cv_worker_server *s, conn *c, const cv_msg_unit_failed *uf) {
   cv_unit *leased = failed_job_units;
   size_t count = 0;
