@@ -256,7 +256,7 @@ static enum MHD_Result post_scene(cv_http_api *a, struct MHD_Connection *c, requ
   cv_error err = t->err;
   char buf[CV_ERROR_MESSAGE_MAX + 300];
   int rc = t->rc;
-  if (rc == CV_EINTERNAL)
+  if (t->stopped)
     return send_error(c, MHD_HTTP_SERVICE_UNAVAILABLE, cv_error_format(&err, buf, sizeof buf));
   unsigned char hash[CV_WIRE_HASH_BYTES];
   if (!rc) rc = cv_farm_add_scene(a->cfg.farm, up->blob_path, up->entry, hash, &err);

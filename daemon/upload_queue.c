@@ -46,6 +46,7 @@ static void *upload_main(void *arg) {
   /* Stopping: what was never started comes back refused. */
   for (cv__upload_task *t; (t = pop(&q->todo, &q->todo_tail));) {
     t->rc = cv_error_set(&t->err, CV_EINTERNAL, NULL, 0, "the daemon is stopping");
+    t->stopped = 1;
     push(&q->done_tail, t);
   }
   pthread_mutex_unlock(&q->mu);

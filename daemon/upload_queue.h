@@ -24,8 +24,10 @@ typedef struct cv__upload_task {
   const char *kind; /* "glb" or "tar" */
   uint64_t max_bytes;
   void *owner; /* the caller's (its connection) */
-  /* Out: cv_scene_upload_store's. */
+  /* Out: cv_scene_upload_store's, or stopped (never checked: the daemon
+   * is stopping). */
   int rc;
+  int stopped;
   cv_error err;
   cv_scene_upload_result result;
   struct cv__upload_task *next; /* the queue's */
@@ -44,7 +46,7 @@ void cv__upload_queue_submit(cv__upload_queue *q, cv__upload_task *t);
 cv__upload_task *cv__upload_queue_finished(cv__upload_queue *q);
 
 /* Stops the thread after the task it is checking; the tasks not started
- * finish with CV_EINTERNAL "the daemon is stopping". All of them are then
+ * finish stopped (rc CV_EINTERNAL, "the daemon is stopping"). All of them are then
  * in the next cv__upload_queue_finished list; call it before the free. */
 void cv__upload_queue_stop(cv__upload_queue *q);
 
