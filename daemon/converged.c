@@ -326,6 +326,9 @@ static int parse_args(int argc, char **argv, cv_daemon_config *cfg, run_job *run
  * for both, so a stall anywhere shows up as latency everywhere. */
 #define SLOW_ROUND_S 0.1
 
+/* How long a stopping daemon waits for its workers to take BYE and close. */
+#define BYE_SECONDS 1.5
+
 static void report_slow_round(double workers_s, double http_s, double jobs_s) {
   if (workers_s + http_s + jobs_s < SLOW_ROUND_S) return;
   cv__daemon_log("slow loop round: %.0f ms (workers %.0f, HTTP %.0f, jobs %.0f)",
@@ -474,9 +477,12 @@ int main(int argc, char **argv) {
   } else {
     status = job ? 1 : 0; /* stopped by a signal */
   }
-  /* Let the BYE frames go out. */
+  /* Let the BYE frames go out and the workers close first (the worker
+   * server lingers for them): by the clock, not a count of rounds, since a
+   * worker still sending results wakes every round at once. */
   cv_worker_server_say_bye(server);
-  for (int i = 0; i < 50 && cv_worker_server_connections(server); i++)
+  double bye_until = cv__monotonic_seconds() + BYE_SECONDS;
+  while (cv_worker_server_connections(server) && cv__monotonic_seconds() < bye_until)
     (void)cv_worker_server_poll(server, 20);
   goto done;
 fail:

@@ -43,6 +43,7 @@ start_worker() {
 start_daemon "$work/coord.log" --state "$work/state" --http 127.0.0.1:0 --run-job cornell-box \
   --spp 1000000 --width 64 --height 64 --tile 16 --unit-spp 4 --pass-spp 64 -o "$work/out.exr"
 start_worker "$work/worker.log" "$wport" "$work/state" "$work/cache" --name http-test --once
+wpid=${pids[-1]}
 
 # request METHOD PATH EXPECTED_CODE [curl args...]: prints the body.
 request() {
@@ -90,6 +91,11 @@ request POST /api/jobs/1/cancel 200 -H "Authorization: Bearer $token" |
 for _ in $(seq 100); do kill -0 "$cpid" 2>/dev/null || break; sleep 0.05; done
 wait "$cpid" || fail "the coordinator exited with an error after the cancel"
 grep -q 'job 1 cancelled' "$work/coord.log" || fail "no log of the cancel"
+# The worker, busy with units when the job was cancelled, is told to drop
+# them and BYE, and exits cleanly: not a broken pipe from a coordinator
+# that closed before it had read them.
+wait "$wpid" || fail "the worker did not exit cleanly: $(tail -n 5 "$work/worker.log")"
+grep -q 'the coordinator said BYE' "$work/worker.log" || fail "the worker was not told BYE"
 # --- jobs submitted over HTTP (no --run-job): refused until valid, then run
 # by a worker and fetched; the file equals the --run-job render of the same job.
 start_daemon "$work/coord2.log" --state "$work/state2" --http 127.0.0.1:0
