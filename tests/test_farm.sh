@@ -42,6 +42,22 @@ start_coordinator() {
   [ -n "$port" ] || fail "$name: the coordinator did not start"
 }
 
+# A free loopback port: a restarted coordinator listens where the
+# (reconnecting) workers look for it.
+free_port() {
+  python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'
+}
+
+# start_listening LOG ARGS...: converged with ARGS (a fixed --workers-listen
+# among them), waiting until it listens; sets cpid.
+start_listening() {
+  local log=$1; shift
+  "$converged" "$@" 2>"$log" &
+  cpid=$!
+  pids+=("$cpid")
+  for _ in $(seq 100); do grep -q '(port' "$log" && break; sleep 0.05; done
+}
+
 start_worker() { # name, index, [secret file]
   local secret=${3:-$work/state-$1/worker-secret}
   "$worker" --coordinator "127.0.0.1:$port" --secret-file "$secret" --threads 1 \
@@ -115,13 +131,10 @@ echo "killed worker: $(grep 'done' "$work/coord-killed.log" | tail -1)"
 # --- the coordinator killed mid-job and started again: it resumes from its
 # last pass checkpoint, renders no completed pass again, and the file is the
 # same. A fixed port, so the (reconnecting) worker finds the new process. ---
-fixed=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+fixed=$(free_port)
 restart_args=(--state "$work/state-restart" --workers-listen "127.0.0.1:$fixed" "${job_args[@]}"
               -o "$work/restart.exr")
-"$converged" "${restart_args[@]}" 2>"$work/coord-restart-1.log" &
-cpid=$!
-pids+=("$cpid")
-for _ in $(seq 100); do grep -q '(port' "$work/coord-restart-1.log" && break; sleep 0.05; done
+start_listening "$work/coord-restart-1.log" "${restart_args[@]}"
 "$worker" --coordinator "127.0.0.1:$fixed" --secret-file "$work/state-restart/worker-secret" \
   --threads 1 --cache "$work/cache-restart" --name wr 2>"$work/worker-restart.log" &
 pids+=("$!")
@@ -145,12 +158,9 @@ echo "restarted coordinator: resumed at $resumed spp; $(grep 'done' "$work/coord
 # (from the stored passes) and gives the same file. ---
 goal_args=(--run-job cornell-box --goal relmse=0.0005 --width 96 --height 64 --tile 16
            --unit-spp 8 --pass-spp 32 --seed 4 --heartbeat-ms 200 --lease-ms 1500)
-fixed=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
-"$converged" --state "$work/state-goal-a" --workers-listen "127.0.0.1:$fixed" "${goal_args[@]}" \
-  -o "$work/goal-a.exr" 2>"$work/coord-goal-a.log" &
-cpid=$!
-pids+=("$cpid")
-for _ in $(seq 100); do grep -q '(port' "$work/coord-goal-a.log" && break; sleep 0.05; done
+fixed=$(free_port)
+start_listening "$work/coord-goal-a.log" --state "$work/state-goal-a" \
+  --workers-listen "127.0.0.1:$fixed" "${goal_args[@]}" -o "$work/goal-a.exr"
 "$worker" --coordinator "127.0.0.1:$fixed" --secret-file "$work/state-goal-a/worker-secret" \
   --threads 2 --cache "$work/cache-goal" --name wg --once 2>"$work/worker-goal-a.log" &
 pids+=("$!")
@@ -159,10 +169,7 @@ passes=$(grep -c 'spp, relMSE' "$work/coord-goal-a.log")
 [ "$passes" -ge 2 ] || fail "the goal job decided only $passes time(s): not a test of resuming"
 restart_args=(--state "$work/state-goal-b" --workers-listen "127.0.0.1:$fixed" "${goal_args[@]}"
               -o "$work/goal-b.exr")
-"$converged" "${restart_args[@]}" 2>"$work/coord-goal-b1.log" &
-cpid=$!
-pids+=("$cpid")
-for _ in $(seq 100); do grep -q '(port' "$work/coord-goal-b1.log" && break; sleep 0.05; done
+start_listening "$work/coord-goal-b1.log" "${restart_args[@]}"
 "$worker" --coordinator "127.0.0.1:$fixed" --secret-file "$work/state-goal-b/worker-secret" \
   --threads 2 --cache "$work/cache-goal" --name wg 2>"$work/worker-goal-b.log" &
 pids+=("$!")
