@@ -686,13 +686,13 @@ static void usage(FILE *f) {
           "                     [--param DENOISER:NAME=VALUE]...\n"
           "--ref-spp N overrides every scene's reference spp (quick looks; own cache entry).\n"
           "Environment: BENCH_CACHE (reference cache, default %s),\n"
-          "CV_SHARED_SCENES (default %s/../shared/scenes).\n",
+          "CV_SCENES (default %s/scenes).\n",
           CV_BENCH_CACHE_DEFAULT, CV_SOURCE_ROOT);
 }
 
 int main(int argc, char **argv) {
   const char *cache_dir = getenv("BENCH_CACHE");
-  const char *scenes_dir = getenv("CV_SHARED_SCENES");
+  const char *scenes_dir = getenv("CV_SCENES");
   const char *pick_scenes[MAX_SELECT], *pick_denoisers[MAX_SELECT];
   int num_pick_scenes = 0, num_pick_denoisers = 0, speed = 1;
   uint32_t ref_spp = 0;
@@ -725,7 +725,7 @@ int main(int argc, char **argv) {
   if (!cache_dir || !cache_dir[0]) cache_dir = CV_BENCH_CACHE_DEFAULT;
   char default_scenes[4096];
   if (!scenes_dir || !scenes_dir[0]) {
-    snprintf(default_scenes, sizeof default_scenes, "%s/../shared/scenes", CV_SOURCE_ROOT);
+    snprintf(default_scenes, sizeof default_scenes, "%s/scenes", CV_SOURCE_ROOT);
     scenes_dir = default_scenes;
   }
   char real_scenes[PATH_MAX];

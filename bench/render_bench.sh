@@ -75,7 +75,7 @@ for tool in pathtracer blender oiiotool python3; do
   command -v "$tool" >/dev/null || { echo "render_bench.sh: $tool not found" >&2; exit 1; }
 done
 
-scene_dir=${CV_SHARED_SCENES:-$root/../shared/scenes}/embree-cornell-box
+scene_dir=${CV_SCENES:-$root/scenes}/embree-cornell-box
 obj=$scene_dir/cornell_box.obj
 [ -f "$obj" ] && obj=$(realpath "$obj")
 [ -f "$obj" ] || { echo "render_bench.sh: scene not found: $obj" >&2; exit 1; }

@@ -8,7 +8,7 @@
 # going on). Usage: bench/upload_latency.sh [BUILD_DIR] (default build).
 set -euo pipefail
 build=${1:-$(cd "$(dirname "$0")/../build" && pwd)}
-scenes=$(cd "$(dirname "$0")/../../shared/scenes" && pwd)
+scenes=$(cd "$(dirname "$0")/../scenes" && pwd)
 work=$(mktemp -d)
 trap 'kill $(jobs -p) 2>/dev/null || true; wait 2>/dev/null || true; rm -rf "$work"' EXIT
 "$build/daemon/converged" --state "$work/state" --workers-listen 127.0.0.1:0 \

@@ -9,7 +9,7 @@
 #   --force   re-render even the references that are up to date
 #   SCENE     only these (names as in tests/reference_scenes.c)
 # environment: BUILD (a release build dir, default build/; configured if
-# missing), CV_SHARED_SCENES (default ../shared/scenes next to the repo).
+# missing), CV_SCENES (default scenes/ of the project).
 # All cores; about 5-10 minutes for all nine on 2 idle cores.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -21,7 +21,7 @@ if [ ! -f "$build/build.ninja" ]; then
 fi
 ninja -C "$build" tests/test_estimate_accuracy >/dev/null
 export CV_TEST_DATA="$root/tests/data"
-export CV_SHARED_SCENES="${CV_SHARED_SCENES:-$root/../shared/scenes}"
+export CV_SCENES="${CV_SCENES:-$root/scenes}"
 start=$(date +%s)
 "$build/tests/test_estimate_accuracy" --update-references "$@"
 echo "done in $(($(date +%s) - start)) s; tests/data/references/:"

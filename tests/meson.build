@@ -2,9 +2,11 @@
 # accuracy, stress, fuzz, browser). Exit code 77 is a reported skip.
 # Each section below belongs to one area; add a test inside its section.
 test_inc = include_directories('.')
-scenes_dir = meson.project_source_root() / '..' / 'shared' / 'scenes'
+# The scenes the tests render: the project's own copies (scenes/, each with
+# its licence and source note).
+scenes_dir = meson.project_source_root() / 'scenes'
 test_env = environment()
-test_env.set('CV_SHARED_SCENES', scenes_dir)
+test_env.set('CV_SCENES', scenes_dir)
 test_env.set('CV_TEST_DATA', meson.current_source_dir() / 'data')
 test_env.set('CV_CONVERGE', converge_exe.full_path())
 test_env.set('CV_BUILD_DIR', meson.project_build_root())

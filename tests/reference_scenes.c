@@ -89,11 +89,11 @@ static int source_root(char *out, size_t size, cv_error *err) {
 }
 
 static int scenes_dir(char *out, size_t size, cv_error *err) {
-  const char *d = getenv("CV_SHARED_SCENES");
+  const char *d = getenv("CV_SCENES");
   if (d && d[0]) return join(out, size, err, "%s", d);
   char root[4096];
   int rc = source_root(root, sizeof root, err);
-  return rc ? rc : join(out, size, err, "%s/../shared/scenes", root);
+  return rc ? rc : join(out, size, err, "%s/scenes", root);
 }
 
 static int committed_path(const cv_test_ref_scene *rs, char *out, size_t size, cv_error *err) {
@@ -128,7 +128,7 @@ int cv_test_ref_scene_load(const cv_test_ref_scene *rs, cv_scene **out,
   int rc = scene_file(rs, path, sizeof path, err);
   if (rc) return rc;
   if (!rs->builtin && access(path, R_OK) != 0)
-    return cv_error_set(err, CV_ENOTFOUND, path, 0, "scene file not found (CV_SHARED_SCENES)");
+    return cv_error_set(err, CV_ENOTFOUND, path, 0, "scene file not found (CV_SCENES)");
   cv_scene_options opt;
   cv_scene_options_default(&opt);
   opt.camera_index = rs->camera_index;

@@ -14,7 +14,7 @@
  *
  * Paths come from the test environment (tests/meson.build): CV_TEST_DATA
  * (the committed references; the source root is two levels up) and
- * CV_SHARED_SCENES (the scene files). */
+ * CV_SCENES (the scene files; the project's scenes/ by default). */
 #ifndef CV_REFERENCE_SCENES_H
 #define CV_REFERENCE_SCENES_H
 
@@ -33,7 +33,7 @@
 
 typedef struct cv_test_ref_scene {
   const char *name;
-  const char *path; /* under CV_SHARED_SCENES, or a built-in scene name */
+  const char *path; /* under CV_SCENES, or a built-in scene name */
   int builtin;
   int camera_index;
   int set_view; /* use pos/target/up instead of the scene's camera */

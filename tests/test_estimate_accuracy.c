@@ -24,8 +24,8 @@
  *
  * Release builds only: a sanitizer (or unoptimised) build reports a skip
  * (exit 77); a CV_SANITIZED definition, if the build adds one, does too.
- * If the shared scenes are missing, the built-in Cornell box still runs
- * and the test reports a skip after it (or fails, if a check failed).
+ * A scene whose files are missing is named with the path looked for, the
+ * others still run, and the test fails.
  *
  * `test_estimate_accuracy SCENE...` runs only the named scenes.
  * `test_estimate_accuracy --update-references [--force] [SCENE...]`
@@ -223,7 +223,7 @@ static void print_header(void) {
 }
 
 /* Runs one scene; returns 0 if it ran (pass or fail), 1 if its files are
- * missing (a skip). */
+ * missing (a failure, counted in main). */
 static int run_scene(const cv_test_ref_scene *rs, double *seconds) {
   char buf[CV_ERROR_MESSAGE_MAX + 300];
   cv_error err = {0};
@@ -231,7 +231,7 @@ static int run_scene(const cv_test_ref_scene *rs, double *seconds) {
   cv_render_settings st;
   int rc = cv_test_ref_scene_load(rs, &scene, &st, &err);
   if (rc == CV_ENOTFOUND) {
-    printf("%-26s SKIPPED: %s\n", rs->name, cv_error_format(&err, buf, sizeof buf));
+    printf("%-26s MISSING: %s\n", rs->name, cv_error_format(&err, buf, sizeof buf));
     return 1;
   }
   if (rc) {
@@ -436,9 +436,10 @@ int main(int argc, char **argv) {
     for (int i = 0; i < num_failures; i++) printf("  %s\n", failures[i]);
     return 1;
   }
-  if (missing)
-    CV_SKIP("%d shared scene(s) not found (CV_SHARED_SCENES); %d scene(s) ran and passed", missing,
-            ran);
+  if (missing) {
+    printf("FAIL: %d scene(s) not found (the paths are above; CV_SCENES)\n", missing);
+    return 1;
+  }
   printf("all checks passed\n");
   return 0;
 }

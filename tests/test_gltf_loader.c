@@ -1,13 +1,14 @@
 /* test_gltf_loader.c: the glTF 2.0 loader (worker/scene_gltf.c and
  * gltf_*.c) on the hand-made files of tests/data/gltf (built by
  * make_files.py, which documents every value asserted here) and on the
- * glTF scenes of shared/scenes, checked against their SOURCE.md.
+ * glTF scenes of scenes/ (the project's copies), checked against their
+ * SOURCE.md.
  *
  * valid/: loaded with cv__load_gltf into a bare scene, so the loader's own
  * output is inspected before finalisation. invalid/: every file is loaded
  * through cv_scene_load and must fail with the expected code and a message
- * that names the file. The shared scenes are skipped (exit 77, after all
- * other checks passed) when CV_SHARED_SCENES is not there. */
+ * that names the file. A missing scene file fails the test, naming the
+ * path it looked for. */
 #include "cv_render.h"
 #include "cv_test.h"
 #include "scene.h"
@@ -406,27 +407,25 @@ static void test_mutations(void) {
   ASSERT_TRUE(failures >= (int)n); /* every truncation fails: the header holds the length */
 }
 
-/* --- shared scenes --- */
+/* --- the real scenes of scenes/ --- */
 
 /* SOURCE.md must state `text` (the count the test expects). */
-static void source_states(const char *scenes, const char *scene, const char *text) {
-  char path[2048];
-  snprintf(path, sizeof path, "%s/%s/SOURCE.md", scenes, scene);
+static void source_states(const char *scene, const char *text) {
+  char rel[512], path[2048];
+  snprintf(rel, sizeof rel, "%s/SOURCE.md", scene);
+  cv_test_scene_path(path, sizeof path, rel);
   size_t n = 0;
   char *buf = (char *)cv_test_read_file(path, &n); /* NUL-terminated */
   if (!strstr(buf, text)) CV_FAIL("%s does not state '%s'", path, text);
   free(buf);
 }
 
-static int test_shared_scenes(void) {
-  const char *scenes = getenv("CV_SHARED_SCENES");
+static void test_shared_scenes(void) {
   char path[2048];
-  if (!scenes) return 0;
-  snprintf(path, sizeof path, "%s/cornell-box-emissive-gltf/CornellBox.glb", scenes);
-  if (!cv_test_file_exists(path)) return 0;
+  cv_test_scene_path(path, sizeof path, "cornell-box-emissive-gltf/CornellBox.glb");
 
   /* Bevy's Cornell box: emitter radiance = emissiveFactor 1 x strength 100. */
-  source_states(scenes, "cornell-box-emissive-gltf", "36 triangles");
+  source_states("cornell-box-emissive-gltf", "36 triangles");
   cv_scene *s = load_raw(path);
   ASSERT_EQ(total_triangles(s), 36);
   ASSERT_EQ(s->num_materials, 5);
@@ -442,9 +441,9 @@ static int test_shared_scenes(void) {
   cv_scene_free(s);
 
   /* ToyCar: 8 cameras, textures, a thin transmissive glass. */
-  source_states(scenes, "toy-car", "108,936 triangles");
-  source_states(scenes, "toy-car", "8 perspective cameras");
-  snprintf(path, sizeof path, "%s/toy-car/glTF/ToyCar.gltf", scenes);
+  source_states("toy-car", "108,936 triangles");
+  source_states("toy-car", "8 perspective cameras");
+  cv_test_scene_path(path, sizeof path, "toy-car/glTF/ToyCar.gltf");
   s = load_raw(path);
   ASSERT_EQ(total_triangles(s), 108936);
   ASSERT_EQ(s->num_cameras, 8);
@@ -471,9 +470,9 @@ static int test_shared_scenes(void) {
   cv_scene_free(s);
 
   /* LightsPunctualLamp: 5 point lights, intensities 1.5 15 80 80 180 cd. */
-  source_states(scenes, "lights-punctual-lamp", "6,000 triangles");
-  source_states(scenes, "lights-punctual-lamp", "5 KHR_lights_punctual point lights");
-  snprintf(path, sizeof path, "%s/lights-punctual-lamp/glTF/LightsPunctualLamp.gltf", scenes);
+  source_states("lights-punctual-lamp", "6,000 triangles");
+  source_states("lights-punctual-lamp", "5 KHR_lights_punctual point lights");
+  cv_test_scene_path(path, sizeof path, "lights-punctual-lamp/glTF/LightsPunctualLamp.gltf");
   s = load_raw(path);
   ASSERT_EQ(total_triangles(s), 6000);
   ASSERT_EQ(s->num_lights, 5);
@@ -489,8 +488,8 @@ static int test_shared_scenes(void) {
   /* MetalRoughSpheres: ~100 instances of one sphere, 1,040,409 triangles
    * flattened, then validated and BVH-built. (How fast is a benchmark's
    * question, not this test's.) */
-  source_states(scenes, "metal-rough-spheres", "1,040,409");
-  snprintf(path, sizeof path, "%s/metal-rough-spheres/MetalRoughSpheresNoTextures.glb", scenes);
+  source_states("metal-rough-spheres", "1,040,409");
+  cv_test_scene_path(path, sizeof path, "metal-rough-spheres/MetalRoughSpheresNoTextures.glb");
   s = load_raw(path);
   ASSERT_EQ(total_triangles(s), 1040409);
   cv_scene_free(s);
@@ -501,7 +500,6 @@ static int test_shared_scenes(void) {
   cv_scene_get_info(s, &info);
   ASSERT_EQ(info.triangles, 1040409);
   cv_scene_free(s);
-  return 1;
 }
 
 int main(void) {
@@ -513,7 +511,6 @@ int main(void) {
   test_no_scene();
   test_invalid();
   test_mutations();
-  if (!test_shared_scenes())
-    CV_SKIP("shared glTF scenes not found (CV_SHARED_SCENES); the hand-made files passed");
+  test_shared_scenes();
   return 0;
 }

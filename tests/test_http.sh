@@ -6,6 +6,8 @@
 # goes on serving.
 set -euo pipefail
 build=${CV_BUILD_DIR:-$(cd "$(dirname "$0")/../build" && pwd)}
+# The project's own scenes (tests/meson.build sets CV_SCENES to them).
+scenes=${CV_SCENES:-$(cd "$(dirname "$0")/../scenes" && pwd)}
 work=$(mktemp -d)
 pids=()
 cleanup() {
@@ -213,7 +215,8 @@ cmp -s "$work/cam-3.exr" "$work/cam-4.exr" && fail "the camera override changed 
 # --- scene uploads: a .glb and a tar of an OBJ folder are stored by hash
 # and rendered; a tar climbing out, a broken scene and an oversized upload
 # are refused, with nothing stored ---
-glb=$CV_SHARED_SCENES/cornell-box-emissive-gltf/CornellBox.glb
+glb=$scenes/cornell-box-emissive-gltf/CornellBox.glb
+[ -f "$glb" ] || fail "scene file not found: $glb"
 request POST /api/scenes 401 --data-binary @"$glb" -H 'Content-Type: model/gltf-binary' >/dev/null
 request POST /api/scenes 201 -H "Authorization: Bearer $token" -H 'Content-Type: model/gltf-binary' \
   --data-binary @"$glb" >"$work/scene.json"
@@ -223,7 +226,8 @@ request POST /api/scenes 200 -H "Authorization: Bearer $token" -H 'Content-Type:
   --data-binary @"$glb" | grep -q "$hash" || fail "the same upload again"
 request POST /api/scenes 415 -H "Authorization: Bearer $token" -H 'Content-Type: text/plain' \
   --data-binary @"$glb" | grep -q 'gltf-binary' || fail "an upload of an unknown type"
-obj_dir=$CV_SHARED_SCENES/embree-cornell-box
+obj_dir=$scenes/embree-cornell-box
+[ -f "$obj_dir/cornell_box.obj" ] || fail "scene file not found: $obj_dir/cornell_box.obj"
 tar -cf "$work/obj.tar" -C "$obj_dir" cornell_box.obj cornell_box.mtl cornell_box.ecs
 request POST /api/scenes 201 -H "Authorization: Bearer $token" -H 'Content-Type: application/x-tar' \
   --data-binary @"$work/obj.tar" >"$work/obj.json"
@@ -308,10 +312,10 @@ grep -q 'HTTP 409' "$work/cli.err" || fail "cancel of a done job: no reason give
 # each time, so the same hash: "stored already" the second time), a .glb is
 # sent as itself; a goal job waits to "goal met"; the preview is fetched.
 export CONVERGE_TOKEN_FILE="$work/state2/token"
-id=$("$cli" submit "$CV_SHARED_SCENES/embree-cornell-box" --spp 8 --width 32 --height 32 2>"$work/up1.err") ||
+id=$("$cli" submit "$scenes/embree-cornell-box" --spp 8 --width 32 --height 32 2>"$work/up1.err") ||
   fail "submit of a folder: $(cat "$work/up1.err")"
 grep -q 'uploading .*embree-cornell-box (4 files' "$work/up1.err" || fail "folder upload: $(cat "$work/up1.err")"
-"$cli" submit "$CV_SHARED_SCENES/embree-cornell-box/cornell_box.obj" --spp 8 --width 32 --height 32 \
+"$cli" submit "$scenes/embree-cornell-box/cornell_box.obj" --spp 8 --width 32 --height 32 \
   2>"$work/up2.err" >/dev/null || fail "submit of an .obj"
 grep -q 'stored already' "$work/up2.err" || fail "the same folder uploaded twice is not one scene"
 "$cli" wait "$id" >/dev/null 2>&1 || fail "wait for the uploaded folder's job"

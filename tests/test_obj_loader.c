@@ -1,6 +1,6 @@
 /* test_obj_loader.c: the OBJ+MTL loader (worker/scene_obj.c): index forms,
  * triangulation, material mapping, generated normals, the .ecs sidecar, the
- * shared OBJ scenes, and every file of tests/data/obj/invalid failing with a
+ * OBJ scenes of scenes/ (the project's copies of real scenes), and every file of tests/data/obj/invalid failing with a
  * message that names the right file and line. */
 #include "cv_test.h"
 #include "scene.h"
@@ -369,11 +369,11 @@ static void test_invalid_folder(void) {
   expect_failure(dir, CV_EIO, dir, 0, "cannot open"); /* a directory */
 }
 
-/* --- the shared scenes, through the whole cv_scene_load pipeline ----------- */
+/* --- the real scenes of scenes/, through the whole cv_scene_load pipeline ----------- */
 
-static cv_scene *load_shared(const char *scenes, const char *rel, uint64_t want_triangles) {
+static cv_scene *load_shared(const char *rel, uint64_t want_triangles) {
   char path[4096];
-  snprintf(path, sizeof path, "%s/%s", scenes, rel);
+  cv_test_scene_path(path, sizeof path, rel);
   cv_scene_options opt;
   cv_scene_options_default(&opt);
   opt.embree_threads = 1;
@@ -387,14 +387,8 @@ static cv_scene *load_shared(const char *scenes, const char *rel, uint64_t want_
   return s;
 }
 
-static int test_shared_scenes(void) {
-  const char *scenes = getenv("CV_SHARED_SCENES");
-  char probe[4096];
-  snprintf(probe, sizeof probe, "%s/cornell-original/CornellBox-Original.obj",
-           scenes ? scenes : "");
-  if (!scenes || !cv_test_file_exists(probe)) return 0;
-
-  cv_scene *s = load_shared(scenes, "cornell-original/CornellBox-Original.obj", 36);
+static void test_shared_scenes(void) {
+  cv_scene *s = load_shared("cornell-original/CornellBox-Original.obj", 36);
   ASSERT_EQ(s->num_materials, 8);
   const cv_material *light = material(s, "light");
   assert_vec(light->emission, 17, 12, 4, 0);
@@ -409,7 +403,7 @@ static int test_shared_scenes(void) {
   ASSERT_EQ(info.emissive_triangles, 2);
   cv_scene_free(s);
 
-  s = load_shared(scenes, "cornell-sphere/CornellBox-Sphere.obj", 2188);
+  s = load_shared("cornell-sphere/CornellBox-Sphere.obj", 2188);
   const cv_material *m = material(s, "leftSphere");
   ASSERT_NEAR(m->metallic, 1, 0);
   assert_vec(m->base_color, 0.95f, 0.95f, 0.95f, 0);
@@ -421,7 +415,7 @@ static int test_shared_scenes(void) {
   ASSERT_TRUE(mesh_of(s, "leftSphere")->uvs != NULL);
   cv_scene_free(s);
 
-  s = load_shared(scenes, "embree-cornell-box/cornell_box.obj", 34);
+  s = load_shared("embree-cornell-box/cornell_box.obj", 34);
   ASSERT_EQ(s->num_lights, 1);
   assert_vec(s->lights[0].position, 213, 300, 227, 0);
   assert_vec(s->lights[0].intensity, 100000, 100000, 100000, 0);
@@ -434,14 +428,13 @@ static int test_shared_scenes(void) {
   ASSERT_EQ(info.emissive_triangles, 0);
   cv_scene_free(s);
 
-  s = load_shared(scenes, "stanford-bunny/stanford-bunny.obj", 69451);
+  s = load_shared("stanford-bunny/stanford-bunny.obj", 69451);
   ASSERT_EQ(s->num_meshes, 1);
   ASSERT_TRUE(s->meshes[0].normals != NULL);       /* generated: the file has no vn */
   ASSERT_TRUE(s->meshes[0].num_vertices >= 34834); /* vertices faces use */
   printf("bunny: %u vertices after normal generation\n", s->meshes[0].num_vertices);
   ASSERT_TRUE(s->meshes[0].num_vertices < 38000); /* few crease splits */
   cv_scene_free(s);
-  return 1;
 }
 
 int main(void) {
@@ -456,7 +449,7 @@ int main(void) {
   test_materials();
   test_ecs();
   test_invalid_folder();
-  if (!test_shared_scenes()) CV_SKIP("shared scenes not found (CV_SHARED_SCENES); all else passed");
+  test_shared_scenes();
   printf("test_obj_loader: ok\n");
   return 0;
 }

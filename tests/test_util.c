@@ -65,6 +65,15 @@ const char *cv_test_data_path(char *out, size_t size, const char *fmt, ...) {
   return out;
 }
 
+const char *cv_test_scene_path(char *out, size_t size, const char *rel) {
+  const char *scenes = getenv("CV_SCENES");
+  if (!scenes || !scenes[0]) CV_FAIL("CV_SCENES is not set (tests/meson.build sets it)");
+  int k = snprintf(out, size, "%s/%s", scenes, rel);
+  if (k < 0 || (size_t)k >= size) CV_FAIL("scene path too long: %s/%s", scenes, rel);
+  if (!cv_test_file_exists(out)) CV_FAIL("scene file not found: %s", out);
+  return out;
+}
+
 cv_scene *cv_test_load_raw(cv_test_loader load, const char *path) {
   cv_scene *s = cv__scene_new(path);
   ASSERT_TRUE(s != NULL);

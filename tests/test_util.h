@@ -41,6 +41,12 @@ void cv_test_remove_tree(const char *dir);
 const char *cv_test_data_path(char *out, size_t size, const char *fmt, ...)
     __attribute__((format(printf, 3, 4)));
 
+/* "$CV_SCENES/<rel>" (the project's scenes/, set by tests/meson.build)
+ * into out and returns out; fails the test, naming the path it looked for,
+ * when CV_SCENES is unset or the file is not there: a scene a test needs is
+ * part of the project, never a reason to skip. */
+const char *cv_test_scene_path(char *out, size_t size, const char *rel);
+
 /* Runs one loader (cv__load_obj, cv__load_gltf) on a bare scene, without
  * finalising, so tests see its own output; fails the test on error.
  * Returns a new scene. */
