@@ -31,7 +31,7 @@
 #include <unistd.h>
 
 #include "daemon_log.h"
-#include "monotonic.h"
+#include "cv_monotonic.h"
 
 static volatile sig_atomic_t stop_requested;
 static void on_signal(int sig) {

@@ -16,7 +16,7 @@
 #include "cv_outputs.h"
 #include "cv_pass_loop.h"
 #include "cv_report.h"
-#include "monotonic.h"
+#include "cv_monotonic.h"
 
 #include <errno.h>
 #include <inttypes.h>

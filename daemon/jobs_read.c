@@ -4,7 +4,7 @@
 
 #include "cv_report.h"
 #include "daemon_log.h"
-#include "monotonic.h"
+#include "cv_monotonic.h"
 
 #include <inttypes.h>
 #include <math.h>

@@ -6,7 +6,7 @@
 
 #include "cv_array.h"
 #include "daemon_log.h"
-#include "monotonic.h"
+#include "cv_monotonic.h"
 
 #include <inttypes.h>
 #include <math.h>

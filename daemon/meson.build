@@ -1,39 +1,10 @@
-# daemon: converged (issue 5) and the image-processing library it runs after
-# every pass: denoisers now, the error estimator next. No network or database
-# code in this library, so the CLI, tests and benchmarks call it directly.
+# daemon: converged, the coordinator: jobs, passes and their units for the
+# workers, the worker connections, the merge, the store, the HTTP API,
+# uploads and the configuration. The image analysis it runs after every
+# pass is a library of its own in analysis/ (also called by the CLI, the
+# tests and the benchmarks), which includes nothing from here.
+subdir('analysis')
 daemon_inc = include_directories('.')
-denoise_lib = static_library('cv_denoise',
-  'denoise.c', 'parallel.c', 'denoise_nlm.c', 'nlm_prefilter.c', 'denoise_regression.c',
-  'box_filter_regression.c', 'feature_prefilter_regression.c',
-  include_directories: daemon_inc,
-  dependencies: [proto_dep, threads_dep, m_dep])
-denoise_dep = declare_dependency(link_with: denoise_lib, include_directories: daemon_inc,
-  dependencies: [proto_dep, threads_dep, m_dep])
-
-# The error estimator's numerics: the noncentral chi-squared distribution
-# with one degree of freedom, and the image's mixture of them.
-ncx2_lib = static_library('cv_ncx2', 'ncx2.c', 'mixture.c',
-  include_directories: daemon_inc,
-  dependencies: [proto_dep, m_dep])
-ncx2_dep = declare_dependency(link_with: ncx2_lib, include_directories: daemon_inc,
-  dependencies: [proto_dep, m_dep])
-
-# The error estimator of the denoised image (cv_estimate.h): probes through
-# a denoiser, the kd-tree, the chi-squared model.
-# The pass loop (goal, plan, analyse, decide) and its JSON report sit on top.
-estimate_lib = static_library('cv_estimate', 'estimate.c', 'kdtree.c', 'analysis.c',
-  'goal.c', 'pass_loop.c', 'report.c',
-  include_directories: daemon_inc,
-  dependencies: [denoise_dep, ncx2_dep, jansson_dep, m_dep])
-estimate_dep = declare_dependency(link_with: estimate_lib, include_directories: daemon_inc,
-  dependencies: [denoise_dep, ncx2_dep, jansson_dep, m_dep])
-
-# A render's result files (EXR, JSON report, PNG preview): the CLI and the
-# daemon write the same ones.
-outputs_lib = static_library('cv_outputs', 'outputs.c', include_directories: daemon_inc,
-  dependencies: [estimate_dep, image_dep, jansson_dep])
-outputs_dep = declare_dependency(link_with: outputs_lib, include_directories: daemon_inc,
-  dependencies: [estimate_dep, image_dep, jansson_dep])
 
 # The coordinator's frame merge (units in sample-range order per tile) and
 # its checkpoint files.
@@ -58,10 +29,12 @@ scheduler_dep = declare_dependency(link_with: scheduler_lib, include_directories
 
 # The coordinator's sqlite database (cv_store.h): scenes, jobs, passes,
 # completed units and worker connections, read back after a restart.
+# It stores the pass loop's records (cv_pass_loop.h), so it sees analysis/'s
+# headers.
 store_lib = static_library('cv_store', 'store.c', include_directories: daemon_inc,
-  dependencies: [proto_dep, sqlite_dep])
+  dependencies: [proto_dep, sqlite_dep, estimate_dep])
 store_dep = declare_dependency(link_with: store_lib, include_directories: daemon_inc,
-  dependencies: [proto_dep, sqlite_dep])
+  dependencies: [proto_dep, sqlite_dep, estimate_dep])
 
 # The coordinator: its jobs as workers see them (farm.c), the worker
 # connections (worker_server.c), and the daemon's command line.

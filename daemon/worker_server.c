@@ -24,7 +24,7 @@
 #include <time.h>
 #include <unistd.h>
 
-#include "monotonic.h"
+#include "cv_monotonic.h"
 
 #define HANDSHAKE_MS 10000
 #define CLOSING_MS 5000 /* a peer that does not take its last frames is cut off */

@@ -30,7 +30,7 @@ c_tests += [['test_auth', 'unit', [auth_dep], 60]]
 c_tests += [['test_wire', 'unit', [], 60]]
 c_tests += [['test_tar', 'unit', [], 60]]
 c_tests += [['test_tar_write', 'unit', [tar_write_dep], 30]]
-c_tests += [['test_scene_upload', 'unit', [scene_upload_dep], 120]]
+c_tests += [['test_scene_upload', 'unit', [scene_upload_dep, worker_process_inc_dep, jansson_dep], 120]]
 c_tests += [['test_merge', 'unit', [merge_dep], 120]]
 c_tests += [['test_farm_flow', 'unit', [farm_dep], 120]]
 c_tests += [['test_worker_server', 'unit', [farm_dep], 120]]
@@ -86,6 +86,14 @@ foreach t : c_tests
   test(t[0], exe, suite: t[1], env: test_env, timeout: t[3],
     workdir: meson.current_build_dir())
 endforeach
+
+# The layering as a check (tests/check_includes.py): no file includes across
+# a boundary it must not cross; and the check itself finds planted ones.
+python3 = find_program('python3')
+test('check_includes', python3, args: [files('check_includes.py'), meson.project_source_root()],
+  suite: 'unit', timeout: 60)
+test('check_includes_self_test', python3, args: [files('check_includes.py'), '--self-test'],
+  suite: 'unit', timeout: 60)
 
 # Shell tests (the CLI and external readers): [name, suite, timeout seconds]
 sh_tests = []

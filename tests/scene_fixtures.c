@@ -1,6 +1,8 @@
 /* scene_fixtures.c: see scene_fixtures.h. */
 #include "scene_fixtures.h"
 
+#include "prepare.h"
+
 #include <stdio.h>
 #include <stdlib.h>
 
@@ -69,7 +71,8 @@ void fixture_add_quad(cv_scene *s, cv_vec3 a, cv_vec3 b, cv_vec3 c, cv_vec3 d, u
 
 void fixture_finalize(cv_scene *s, const cv_scene_options *opt) {
   cv_error err = {0};
-  if (cv__scene_finalize(s, opt, &err)) die(err.message);
+  if (cv__scene_finalize(s, opt, &err) || cv__scene_prepare(s, opt ? opt->embree_threads : 0, &err))
+    die(err.message);
 }
 
 void fixture_camera(cv_scene *s, cv_vec3 pos, cv_vec3 target, cv_vec3 up, float vfov) {

@@ -1,5 +1,5 @@
 /* scene_fixtures.h: scenes built in code for renderer tests, through the
- * same internal builder the loaders use (worker/scene.h). */
+ * same internal builder the loaders use (worker/scene/scene.h). */
 #ifndef CV_SCENE_FIXTURES_H
 #define CV_SCENE_FIXTURES_H
 
@@ -15,7 +15,8 @@ void fixture_add_quad(cv_scene *s, cv_vec3 a, cv_vec3 b, cv_vec3 c, cv_vec3 d, u
 /* Adds a material and returns its index (aborts on failure). */
 uint32_t fixture_add_material(cv_scene *s, const cv_material *m);
 
-/* Finalises s (aborts with the error message on failure). */
+/* Finalises s and prepares it for rendering (light table, BVH), as
+ * cv_scene_load does; aborts with the error message on failure. */
 void fixture_finalize(cv_scene *s, const cv_scene_options *opt);
 
 /* Sets a pinhole camera. */

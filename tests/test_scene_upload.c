@@ -4,7 +4,7 @@
  * options with a camera override (worker/scene_cache.c).
  *
  * converge-worker's files are not a library, so scene_cache.c is compiled
- * into this test (the renderer's include path reaches worker/). */
+ * into this test (tests/meson.build adds worker/ to its include path). */
 #include "cv_scene_upload.h"
 #include "cv_tar.h"
 #include "cv_test.h"

@@ -2,6 +2,7 @@
 #ifndef CV_INTEGRATOR_H
 #define CV_INTEGRATOR_H
 
+#include "cv_render.h"
 #include "scene.h"
 
 /* Per-render constants derived from the scene and settings once per tile. */

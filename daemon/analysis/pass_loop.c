@@ -2,7 +2,7 @@
 #include "cv_pass_loop.h"
 
 #include "cv_array.h"
-#include "monotonic.h"
+#include "cv_monotonic.h"
 
 #include <math.h>
 #include <stdatomic.h>

@@ -1,12 +1,11 @@
-/* scene.c: the scene's life cycle: construction helpers for the loaders,
- * validation and finalisation (bounds, default camera and environment, light
- * table, BVH), loading by file type, confinement of the files a scene names,
- * and release. */
+/* scene.c: the scene description's life cycle: construction helpers for
+ * the loaders, validation and finalisation (bounds, default camera and
+ * environment), reading by file type, confinement of the files a scene
+ * names, and release. The renderer's structures built on top (light table,
+ * BVH) are render/prepare.c's. */
 #include "scene.h"
 
-#include "bvh.h"
 #include "environment.h"
-#include "lights.h"
 
 #include <errno.h>
 #include <limits.h>
@@ -107,10 +106,8 @@ cv_scene *cv__scene_new(const char *source) {
   return s;
 }
 
-void cv_scene_free(cv_scene *s) {
+void cv__scene_free_data(cv_scene *s) {
   if (!s) return;
-  cv__bvh_free(s->bvh);
-  cv__light_table_free(s->light_table);
   cv__environment_free(s->environment);
   for (uint32_t i = 0; i < s->num_meshes; i++) mesh_free(&s->meshes[i]);
   for (uint32_t i = 0; i < s->num_textures; i++) cv__texture_free(&s->textures[i]);
@@ -246,9 +243,7 @@ int cv__scene_finalize(cv_scene *s, const cv_scene_options *opt, cv_error *err) 
   if (rc) return rc;
   compute_bounds(s);
   if ((rc = choose_camera(s, opt, err))) return rc;
-  if ((rc = cv__environment_setup(s, opt, err))) return rc;
-  if ((rc = cv__light_table_build(s, &s->light_table, err))) return rc;
-  return cv__bvh_build(s, opt->embree_threads, &s->bvh, err);
+  return cv__environment_setup(s, opt, err);
 }
 
 /* --- confinement (cv_scene_options.confine_dir) --- */
@@ -319,8 +314,8 @@ static int has_suffix(const char *s, const char *suffix) {
   return n >= k && strcasecmp(s + n - k, suffix) == 0;
 }
 
-int cv_scene_load(const char *path_or_name, const cv_scene_options *opt, cv_scene **out,
-                  cv_error *err) {
+int cv__scene_read(const char *path_or_name, const cv_scene_options *opt, cv_scene **out,
+                   cv_error *err) {
   *out = NULL;
   cv_scene_options defaults;
   if (!opt) {
@@ -358,7 +353,7 @@ int cv_scene_load(const char *path_or_name, const cv_scene_options *opt, cv_scen
   s->confine = NULL; /* the loader is done with files; confine is on the stack */
   if (rc == CV_OK) rc = cv__scene_finalize(s, opt, err);
   if (rc) {
-    cv_scene_free(s);
+    cv__scene_free_data(s);
     return rc;
   }
   *out = s;
@@ -375,21 +370,4 @@ int cv_scene_set_camera(cv_scene *s, const cv_camera *camera, cv_error *err) {
   s->camera = *camera;
   s->has_camera = 1;
   return CV_OK;
-}
-
-void cv_scene_get_info(const cv_scene *s, cv_scene_info *info) {
-  memset(info, 0, sizeof *info);
-  for (uint32_t i = 0; i < s->num_meshes; i++) info->triangles += s->meshes[i].num_triangles;
-  info->meshes = s->num_meshes;
-  info->materials = s->num_materials;
-  info->textures = s->num_textures;
-  info->punctual_lights = s->num_lights;
-  info->emissive_triangles = cv__light_table_emissive_triangles(s->light_table);
-  info->has_environment = s->environment != NULL;
-  info->bounds_min[0] = s->bounds_min.x;
-  info->bounds_min[1] = s->bounds_min.y;
-  info->bounds_min[2] = s->bounds_min.z;
-  info->bounds_max[0] = s->bounds_max.x;
-  info->bounds_max[1] = s->bounds_max.y;
-  info->bounds_max[2] = s->bounds_max.z;
 }

@@ -1,6 +1,7 @@
 /* scene.h: the renderer's in-memory scene, shared by the loaders (OBJ, glTF,
- * built-in), the light and environment setup and the integrator. Internal to
- * worker/: users see the opaque cv_scene of cv_render.h.
+ * built-in), the environment setup (worker/scene/) and the light table, BVH
+ * and integrator (worker/render/). Internal to the renderer: users see the
+ * opaque cv_scene of cv_scene.h and cv_render.h.
  *
  * Conventions every loader follows:
  * - Geometry is flattened to world space: one cv_mesh per (object, material),
@@ -15,7 +16,7 @@
 #define CV_SCENE_H
 
 #include "cv_error.h"
-#include "cv_render.h"
+#include "cv_scene.h"
 #include "vecmath.h"
 
 #include <stdint.h>
@@ -124,8 +125,9 @@ struct cv_scene {
    * of cv_scene_options.confine_dir; NULL = no limit. */
   const char *confine;
 
-  /* Built by cv__scene_finalize. */
+  /* Computed by cv__scene_finalize. */
   cv_vec3 bounds_min, bounds_max;
+  /* Built and freed by the renderer (render/prepare.c), NULL until then. */
   cv_light_table *light_table;
   cv_bvh *bvh;
 };
@@ -157,9 +159,21 @@ int64_t cv__scene_add_light(cv_scene *s, const cv_punctual_light *light);
 cv_scene *cv__scene_new(const char *source);
 
 /* Validates the loaded scene (indices in range, finite vertices), computes
- * bounds, adds the default camera and environment where needed, builds the
- * light table and the Embree BVH. */
+ * bounds, adds the default camera and environment where needed. */
 int cv__scene_finalize(cv_scene *s, const cv_scene_options *opt, cv_error *err);
+
+/* Reads `path_or_name` (a built-in name, .obj, .gltf or .glb; NULL or ""
+ * is "cornell-box") with the loader its type calls for, confined as opt
+ * says, and finalises it: a valid scene description without light table or
+ * BVH (cv_scene_load in render/prepare.c adds those). On failure *out is
+ * NULL and err says what was wrong and where. */
+int cv__scene_read(const char *path_or_name, const cv_scene_options *opt, cv_scene **out,
+                   cv_error *err);
+
+/* Frees what the scene description owns (meshes, materials, textures,
+ * lights, cameras, environment) and s itself; the light table and BVH must
+ * already be freed (cv_scene_free does both). NULL is a no-op. */
+void cv__scene_free_data(cv_scene *s);
 
 /* The one gate before a loader opens a file the scene names, when s->confine
  * is set (otherwise it returns 0 at once). name is the file as the scene

@@ -1,7 +1,7 @@
 /* analysis.c: denoise, then estimate (cv_analysis.h). */
 #include "cv_analysis.h"
 
-#include "monotonic.h"
+#include "cv_monotonic.h"
 
 #include <stdlib.h>
 #include <string.h>

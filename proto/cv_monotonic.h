@@ -1,5 +1,6 @@
-/* monotonic.h: wall-clock seconds for the timings daemon/ reports (the
- * pass loop's history, the analysis steps). Internal to daemon/. */
+/* cv_monotonic.h: wall-clock seconds on the monotonic clock, for the
+ * timings the analysis library and the coordinator report (the pass loop's
+ * history, the analysis steps, slow loop rounds). Header-only. */
 #ifndef CV_MONOTONIC_H
 #define CV_MONOTONIC_H
 
