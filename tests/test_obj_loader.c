@@ -1,7 +1,7 @@
 /* test_obj_loader.c: the OBJ+MTL loader (worker/scene_obj.c): index forms,
  * triangulation, material mapping, generated normals, the .ecs sidecar, the
- * OBJ scenes of scenes/ (the project's copies of real scenes), and every file of tests/data/obj/invalid failing with a
- * message that names the right file and line. */
+ * OBJ scenes of scenes/ (the project's copies of real scenes), and every file of
+ * tests/data/obj/invalid failing with a message that names the right file and line. */
 #include "cv_test.h"
 #include "scene.h"
 #include "test_util.h"

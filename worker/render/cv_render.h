@@ -31,7 +31,6 @@ void cv_scene_free(cv_scene *scene);
 /* The scene's summary counts (cv_scene.h), for logs and tests. */
 void cv_scene_get_info(const cv_scene *scene, cv_scene_info *info);
 
-
 /* Which light-transport estimator to use. MIS is the production one; the
  * other two exist so tests can check that both halves agree. */
 typedef enum cv_light_strategy {
