@@ -19,6 +19,7 @@
  * so 100 workers send ~100 units/s -- with 64x64 tiles, 36 MB/s of frames. */
 #include "cv_auth.h"
 #include "cv_farm.h"
+#include "cv_frame_client.h"
 #include "cv_http_api.h"
 #include "cv_jobs.h"
 #include "cv_store.h"
@@ -27,7 +28,6 @@
 
 #include <arpa/inet.h>
 #include <netinet/in.h>
-#include <netinet/tcp.h>
 #include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -52,52 +52,14 @@ static double now(void) {
 }
 
 typedef struct client {
-  int fd;
-  cv_wire_reader reader;
+  cv_frame_client link;
   cv_wire_msg msg;
-  cv_wire_buf out;
   unsigned char *pixels[UNIT_SPP + 1];
 } client;
 
-static int send_all(int fd, const unsigned char *p, size_t n) {
-  while (n) {
-    ssize_t k = send(fd, p, n, MSG_NOSIGNAL);
-    if (k <= 0) return -1;
-    p += k;
-    n -= (size_t)k;
-  }
-  return 0;
-}
-
-static int send_msg(client *c, const cv_wire_msg *m) {
-  c->out.len = 0;
-  if (cv_wire_encode(m, &c->out, NULL)) return -1;
-  return send_all(c->fd, c->out.data, c->out.len);
-}
-
-/* The next frame, decoded into c->msg; its type, or 0 on close/error. */
+/* The next message, in c->msg; its type, or 0 on close or error. */
 static uint32_t recv_msg(client *c) {
-  static __thread unsigned char buf[65536];
-  static __thread size_t have, at;
-  cv_wire_reader_next(&c->reader);
-  for (;;) {
-    if (at == have) {
-      ssize_t got = recv(c->fd, buf, sizeof buf, 0);
-      if (got <= 0) return 0;
-      have = (size_t)got;
-      at = 0;
-    }
-    size_t used;
-    int rc = cv_wire_reader_push(&c->reader, buf + at, have - at, &used, NULL);
-    at += used;
-    if (rc < 0) return 0;
-    if (rc == 1) {
-      if (cv_wire_decode(c->reader.header.type, c->reader.payload, c->reader.payload_len, &c->msg,
-                         NULL))
-        return 0;
-      return c->msg.type;
-    }
-  }
+  return cv_frame_client_recv(&c->link, &c->msg, -1, NULL) == CV_FRAME_MSG ? c->msg.type : 0;
 }
 
 /* Valid pixels for a range of k samples: every pixel n = k. */
@@ -122,32 +84,15 @@ static void *worker_thread(void *arg) {
   client *c = calloc(1, sizeof *c);
   if (!c) return NULL;
   for (uint32_t k = 1; k <= UNIT_SPP; k++) c->pixels[k] = make_pixels(k);
-  c->fd = socket(AF_INET, SOCK_STREAM, 0);
-  struct sockaddr_in a = {0};
-  a.sin_family = AF_INET;
-  a.sin_port = htons(port);
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  int one = 1;
-  setsockopt(c->fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
-  if (connect(c->fd, (struct sockaddr *)&a, sizeof a)) goto done;
+  if (cv_frame_client_connect(&c->link, "127.0.0.1", port, NULL) ||
+      cv_frame_client_handshake(&c->link, &secret, 8, "sim", -1, NULL, NULL))
+    goto done;
   static __thread cv_wire_msg m;
-  memset(&m, 0, sizeof m);
-  m.type = CV_MSG_HELLO;
-  m.u.hello.cores = 8;
-  cv_auth_nonce(m.u.hello.client_nonce);
-  unsigned char cn[CV_WIRE_NONCE_BYTES];
-  memcpy(cn, m.u.hello.client_nonce, sizeof cn);
-  snprintf(m.u.hello.name, sizeof m.u.hello.name, "sim");
-  if (send_msg(c, &m) || recv_msg(c) != CV_MSG_CHALLENGE) goto done;
-  memset(&m, 0, sizeof m);
-  m.type = CV_MSG_AUTH;
-  cv_auth_worker_mac(&secret, c->msg.u.challenge_nonce, cn, m.u.auth_mac);
-  if (send_msg(c, &m) || recv_msg(c) != CV_MSG_WELCOME) goto done;
   /* A few units in flight, like a worker with free slots. */
   memset(&m, 0, sizeof m);
   m.type = CV_MSG_UNIT_REQUEST;
   m.u.request_slots = 4;
-  if (send_msg(c, &m)) goto done;
+  if (cv_frame_client_send(&c->link, &m, NULL)) goto done;
   while (!stop) {
     uint32_t t = recv_msg(c);
     if (t != CV_MSG_UNIT_ASSIGN) break;
@@ -158,16 +103,14 @@ static void *worker_thread(void *arg) {
     m.type = CV_MSG_UNIT_RESULT;
     m.u.result = (cv_msg_unit_result){u->unit_id,   u->x0,      u->y0, u->tile_w,   u->tile_h,
                                       u->spp_begin, u->spp_end, 0.0f,  c->pixels[k]};
-    if (send_msg(c, &m)) break;
+    if (cv_frame_client_send(&c->link, &m, NULL)) break;
     memset(&m, 0, sizeof m);
     m.type = CV_MSG_UNIT_REQUEST;
     m.u.request_slots = 1;
-    if (send_msg(c, &m)) break;
+    if (cv_frame_client_send(&c->link, &m, NULL)) break;
   }
 done:
-  close(c->fd);
-  cv_wire_reader_free(&c->reader);
-  cv_wire_buf_free(&c->out);
+  cv_frame_client_close(&c->link);
   for (uint32_t k = 1; k <= UNIT_SPP; k++) free(c->pixels[k]);
   free(c);
   return NULL;
@@ -192,7 +135,9 @@ static double get_job(void) {
   static const char req[] = "GET /api/jobs/1 HTTP/1.1\r\nHost: bench\r\nConnection: close\r\n\r\n";
   char buf[8192];
   size_t got = 0;
-  int ok = send_all(fd, (const unsigned char *)req, sizeof req - 1) == 0;
+  /* A blocking send returns short only when a signal interrupts it, and
+   * this program handles none. */
+  int ok = send(fd, req, sizeof req - 1, MSG_NOSIGNAL) == (ssize_t)(sizeof req - 1);
   ssize_t k;
   while (ok && (k = recv(fd, buf + (got < 64 ? got : 64), sizeof buf - 65, 0)) > 0)
     got += (size_t)k;
