@@ -7,14 +7,15 @@ run_target('bench-render',
             '--buildtype', get_option('buildtype')],
   depends: converge_exe)
 
-# `ninja -C build bench-denoise`: every denoiser on every shared scene at 4-256
-# spp against cached high-spp references, speed on 1024x1024, the goals
-# (see README.md). The first run renders the references (5-10 minutes).
+# `ninja -C build bench-denoise`: every denoiser on every reference scene at
+# 4-256 spp against the high-spp references of tests/reference_scenes.h (the
+# committed ones when fresh, else rendered once into bench-cache: 5-10
+# minutes), speed on 1024x1024, the goals (see README.md).
 bench_denoise_exe = executable('bench_denoise', 'bench_denoise.c',
   c_args: ['-DCV_SOURCE_ROOT="@0@"'.format(meson.project_source_root()),
            '-DCV_BENCH_CACHE_DEFAULT="@0@"'.format(meson.project_build_root() / 'bench-cache'),
            '-DCV_BUILDTYPE="@0@"'.format(get_option('buildtype'))],
-  dependencies: [render_dep, image_dep, denoise_dep])
+  dependencies: [render_dep, image_dep, denoise_dep, reference_scenes_dep])
 run_target('bench-denoise', command: [bench_denoise_exe])
 
 # `ninja -C build bench-estimate`: what denoise + error estimate cost beside

@@ -15,9 +15,16 @@ test_env.set('ASAN_OPTIONS', 'detect_leaks=1:abort_on_error=0')
 
 # Small scenes built in code (spheres, planes) for the renderer tests.
 fixtures_lib = static_library('cv_test_fixtures', 'scene_fixtures.c', 'test_util.c',
-  'reference_scenes.c',
   include_directories: test_inc, dependencies: [render_dep])
 fixtures_dep = declare_dependency(link_with: fixtures_lib)
+
+# The nine reference scenes and their high-spp references
+# (reference_scenes.h): the accuracy tests and bench/bench_denoise.c share
+# them, so the dependency is declared here, before bench/ is read.
+reference_scenes_lib = static_library('cv_reference_scenes', 'reference_scenes.c',
+  dependencies: [render_dep, image_dep])
+reference_scenes_dep = declare_dependency(link_with: reference_scenes_lib,
+  include_directories: include_directories('.'), dependencies: [render_dep, image_dep])
 
 # C unit tests: [name, suite, extra dependencies, timeout seconds]
 c_tests = []
@@ -70,8 +77,8 @@ c_tests += [['test_pass_loop', 'unit', [], 120]]
 # The estimator's accuracy criteria (issue 4) are not met yet: these run in
 # suite estimator-accuracy, which scripts/test.sh leaves out until they pass
 # (scripts/test-estimator-accuracy.sh runs them).
-c_tests += [['test_estimate_accuracy', 'estimator-accuracy', [], 1500]]
-c_tests += [['test_stopping', 'estimator-accuracy', [], 3000]]
+c_tests += [['test_estimate_accuracy', 'estimator-accuracy', [reference_scenes_dep], 1500]]
+c_tests += [['test_stopping', 'estimator-accuracy', [reference_scenes_dep], 3000]]
 
 # --- image files (image/) ---
 c_tests += [['test_exr_file', 'unit', [], 30]]

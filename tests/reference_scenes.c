@@ -1,5 +1,6 @@
-/* reference_scenes.c: the accuracy tests' scene table, the reference key,
- * and the committed / cached / rendered references (reference_scenes.h). */
+/* reference_scenes.c: the reference scenes' table, the reference key, and
+ * the committed / cached / rendered references (reference_scenes.h), for the
+ * accuracy tests and bench/bench_denoise.c alike. */
 #include "reference_scenes.h"
 
 #include "cv_film.h"
@@ -17,42 +18,71 @@
 #include <time.h>
 #include <unistd.h>
 
-#define SIDE CV_TEST_REFERENCE_SIDE
+#define SIDE CV_REFERENCE_SIDE
+#define PATH_SIZE CV_REFERENCE_PATH_MAX
 #define KEY_ATTRIBUTE "converge:reference_key"
 /* Bump when the meaning of a reference changes in a way the hashed inputs
- * do not show (what is stored, how the key is made). */
+ * do not show (what is stored, how the key is made). The text is hashed, so
+ * it keeps its old wording: changing it would stale every committed
+ * reference. */
 #define KEY_VERSION "converge test reference v1"
+
+/* The renderer's sources the key hashes, relative to the source root (the
+ * relative name is hashed too, so a key is the same in every checkout). A
+ * change to any of these files stales every reference; a file outside them
+ * does not, so list only what decides an image.
+ *
+ * ONE table on purpose: the renderer is moving from worker/ into
+ * worker/scene/ (the loaders) and worker/render/ (the path tracer) while the
+ * worker process stays in worker/. After that move, replace the "worker"
+ * row by {"worker/scene", 1, 0, 1} and {"worker/render", 1, 0, 1} (then the
+ * worker process no longer stales the references), and re-render the
+ * committed references (scripts/update-references.sh): every key changes.
+ * Rows are hashed in this order. */
+typedef struct key_source {
+  const char *path;
+  int is_dir;    /* else one file */
+  int recursive; /* directories: their subdirectories too */
+  int c_only;    /* directories: only the .c and .h files */
+} key_source;
+static const key_source key_sources[] = {
+    {"worker", 1, 0, 1}, /* the renderer (and, until the move, the worker process) */
+    /* Only the moments of proto/: the rest is protocol code that grows
+     * without changing an image. */
+    {"proto/cv_moments.h", 0, 0, 0},
+    {"proto/moments.c", 0, 0, 0},
+};
+enum { NUM_KEY_SOURCES = sizeof key_sources / sizeof key_sources[0] };
 
 /* The OBJ Cornell boxes have no camera: look along -Z at the box centre
  * (y = 1.0 for the original, whose box is 1.99 high; 0.8 for the sphere
- * variant, 1.59 high), as the other Cornell boxes frame it. The same views
- * as bench/bench_denoise.c, so figures there and here are comparable. */
+ * variant, 1.59 high), as the other Cornell boxes frame it. */
 #define VIEW(py, ty) \
   1, {0.0f, py, 3.2f}, {0.0f, ty, 0.0f}, { 0.0f, 1.0f, 0.0f }
 #define OWN_VIEW \
   0, {0}, {0}, { 0 }
 // clang-format off
-static const cv_test_ref_scene scenes[] = {
-    /* name, path, builtin, camera index, view, fov, reference spp */
-    {"cornell-box", "cornell-box", 1, 0, OWN_VIEW, 0.0f, 8192},
-    {"cornell-original", "cornell-original/CornellBox-Original.obj", 0, 0, VIEW(1.0f, 1.0f), 39.3f, 8192},
-    {"cornell-sphere", "cornell-sphere/CornellBox-Sphere.obj", 0, 0, VIEW(0.8f, 0.8f), 39.3f, 4096},
-    {"embree-cornell-box", "embree-cornell-box/cornell_box.obj", 0, 0, OWN_VIEW, 39.3f, 4096},
-    {"cornell-box-emissive-gltf", "cornell-box-emissive-gltf/CornellBox.glb", 0, 0, OWN_VIEW, 0.0f, 8192},
-    {"toy-car", "toy-car/glTF/ToyCar.gltf", 0, 2, OWN_VIEW, 0.0f, 4096},
-    {"lights-punctual-lamp", "lights-punctual-lamp/glTF/LightsPunctualLamp.gltf", 0, 0, OWN_VIEW, 0.0f, 8192},
-    {"metal-rough-spheres", "metal-rough-spheres/MetalRoughSpheresNoTextures.glb", 0, 0, OWN_VIEW, 0.0f, 8192},
-    {"stanford-bunny", "stanford-bunny/stanford-bunny.obj", 0, 0, OWN_VIEW, 0.0f, 8192},
+static const cv_ref_scene scenes[] = {
+    /* name, path, builtin, camera index, view, fov, reference spp, cornell */
+    {"cornell-box", "cornell-box", 1, 0, OWN_VIEW, 0.0f, 8192, 1},
+    {"cornell-original", "cornell-original/CornellBox-Original.obj", 0, 0, VIEW(1.0f, 1.0f), 39.3f, 8192, 1},
+    {"cornell-sphere", "cornell-sphere/CornellBox-Sphere.obj", 0, 0, VIEW(0.8f, 0.8f), 39.3f, 4096, 1},
+    {"embree-cornell-box", "embree-cornell-box/cornell_box.obj", 0, 0, OWN_VIEW, 39.3f, 4096, 1},
+    {"cornell-box-emissive-gltf", "cornell-box-emissive-gltf/CornellBox.glb", 0, 0, OWN_VIEW, 0.0f, 8192, 1},
+    {"toy-car", "toy-car/glTF/ToyCar.gltf", 0, 2, OWN_VIEW, 0.0f, 4096, 0},
+    {"lights-punctual-lamp", "lights-punctual-lamp/glTF/LightsPunctualLamp.gltf", 0, 0, OWN_VIEW, 0.0f, 8192, 0},
+    {"metal-rough-spheres", "metal-rough-spheres/MetalRoughSpheresNoTextures.glb", 0, 0, OWN_VIEW, 0.0f, 8192, 0},
+    {"stanford-bunny", "stanford-bunny/stanford-bunny.obj", 0, 0, OWN_VIEW, 0.0f, 8192, 0},
 };
 // clang-format on
 enum { NUM_SCENES = sizeof scenes / sizeof scenes[0] };
 
-const cv_test_ref_scene *cv_test_ref_scenes(size_t *count) {
+const cv_ref_scene *cv_ref_scenes(size_t *count) {
   if (count) *count = NUM_SCENES;
   return scenes;
 }
 
-const cv_test_ref_scene *cv_test_ref_scene_find(const char *name) {
+const cv_ref_scene *cv_ref_scene_find(const char *name) {
   for (size_t i = 0; name && i < NUM_SCENES; i++)
     if (strcmp(scenes[i].name, name) == 0) return &scenes[i];
   return NULL;
@@ -66,11 +96,6 @@ static double now(void) {
 
 /* ---- where things are ---- */
 
-static const char *data_dir(void) {
-  const char *d = getenv("CV_TEST_DATA");
-  return d && d[0] ? d : "tests/data";
-}
-
 static int join(char *out, size_t size, cv_error *err, const char *fmt, ...)
     __attribute__((format(printf, 4, 5)));
 static int join(char *out, size_t size, cv_error *err, const char *fmt, ...) {
@@ -83,52 +108,67 @@ static int join(char *out, size_t size, cv_error *err, const char *fmt, ...) {
   return CV_OK;
 }
 
-/* The source tree holds tests/data: two levels up from CV_TEST_DATA. */
-static int source_root(char *out, size_t size, cv_error *err) {
-  return join(out, size, err, "%s/../..", data_dir());
+int cv_ref_paths_init(cv_ref_paths *p, const char *source_root, const char *scenes_dir,
+                      const char *committed_dir, const char *cache_dir, cv_error *err) {
+  memset(p, 0, sizeof *p);
+  int rc = join(p->source_root, sizeof p->source_root, err, "%s", source_root);
+  if (rc == CV_OK)
+    rc = scenes_dir && scenes_dir[0]
+             ? join(p->scenes_dir, sizeof p->scenes_dir, err, "%s", scenes_dir)
+             : join(p->scenes_dir, sizeof p->scenes_dir, err, "%s/scenes", source_root);
+  if (rc == CV_OK)
+    rc = join(p->committed_dir, sizeof p->committed_dir, err, "%s",
+              committed_dir ? committed_dir : "");
+  if (rc == CV_OK) rc = join(p->cache_dir, sizeof p->cache_dir, err, "%s", cache_dir);
+  return rc;
 }
 
-static int scenes_dir(char *out, size_t size, cv_error *err) {
-  const char *d = getenv("CV_SCENES");
-  if (d && d[0]) return join(out, size, err, "%s", d);
-  char root[4096];
-  int rc = source_root(root, sizeof root, err);
-  return rc ? rc : join(out, size, err, "%s/scenes", root);
+int cv_ref_paths_from_test_env(cv_ref_paths *p, const char *cache_dir, cv_error *err) {
+  const char *data = getenv("CV_TEST_DATA");
+  if (!data || !data[0]) data = "tests/data";
+  char root[PATH_SIZE], committed[PATH_SIZE];
+  int rc = join(root, sizeof root, err, "%s/../..", data);
+  if (rc == CV_OK) rc = join(committed, sizeof committed, err, "%s/references", data);
+  return rc ? rc : cv_ref_paths_init(p, root, getenv("CV_SCENES"), committed, cache_dir, err);
 }
 
-static int committed_path(const cv_test_ref_scene *rs, char *out, size_t size, cv_error *err) {
-  return join(out, size, err, "%s/references/%s.exr", data_dir(), rs->name);
+static int committed_path(const cv_ref_paths *p, const cv_ref_scene *rs, char *out, size_t size,
+                          cv_error *err) {
+  return join(out, size, err, "%s/%s.exr", p->committed_dir, rs->name);
 }
 
-static int scene_file(const cv_test_ref_scene *rs, char *out, size_t size, cv_error *err) {
+static int scene_file(const cv_ref_paths *p, const cv_ref_scene *rs, char *out, size_t size,
+                      cv_error *err) {
   if (rs->builtin) return join(out, size, err, "%s", rs->path);
-  char dir[4096];
-  int rc = scenes_dir(dir, sizeof dir, err);
-  return rc ? rc : join(out, size, err, "%s/%s", dir, rs->path);
+  return join(out, size, err, "%s/%s", p->scenes_dir, rs->path);
 }
 
-static int mkdir_p(const char *dir) {
-  char path[4096];
-  if (snprintf(path, sizeof path, "%s", dir) >= (int)sizeof path) return -1;
-  for (char *p = path + 1; *p; p++)
-    if (*p == '/') {
-      *p = '\0';
-      if (mkdir(path, 0777) != 0 && errno != EEXIST) return -1;
-      *p = '/';
+static int mkdir_p(const char *dir, cv_error *err) {
+  char path[PATH_SIZE];
+  int rc = join(path, sizeof path, err, "%s", dir);
+  if (rc) return rc;
+  for (char *s = path + 1; *s; s++)
+    if (*s == '/') {
+      *s = '\0';
+      if (mkdir(path, 0777) != 0 && errno != EEXIST) break;
+      *s = '/';
     }
-  return mkdir(path, 0777) != 0 && errno != EEXIST ? -1 : 0;
+  if (mkdir(dir, 0777) != 0 && errno != EEXIST)
+    return cv_error_set(err, CV_EIO, dir, 0, "cannot create the directory: %s", strerror(errno));
+  return CV_OK;
 }
 
 /* ---- the scene ---- */
 
-int cv_test_ref_scene_load(const cv_test_ref_scene *rs, cv_scene **out,
-                           cv_render_settings *settings, cv_error *err) {
+int cv_ref_scene_load(const cv_ref_paths *p, const cv_ref_scene *rs, cv_scene **out,
+                      cv_render_settings *settings, cv_error *err) {
   *out = NULL;
-  char path[4096];
-  int rc = scene_file(rs, path, sizeof path, err);
+  char path[PATH_SIZE];
+  int rc = scene_file(p, rs, path, sizeof path, err);
   if (rc) return rc;
   if (!rs->builtin && access(path, R_OK) != 0)
-    return cv_error_set(err, CV_ENOTFOUND, path, 0, "scene file not found (CV_SCENES)");
+    return cv_error_set(err, CV_ENOTFOUND, path, 0, "scene file not found (scenes directory %s)",
+                        p->scenes_dir);
   cv_scene_options opt;
   cv_scene_options_default(&opt);
   opt.camera_index = rs->camera_index;
@@ -151,7 +191,7 @@ int cv_test_ref_scene_load(const cv_test_ref_scene *rs, cv_scene **out,
   cv_render_settings_default(settings);
   settings->width = SIDE;
   settings->height = SIDE;
-  settings->seed = CV_TEST_REFERENCE_SEED;
+  settings->seed = CV_REFERENCE_SEED;
   settings->threads = 0;
   *out = scene;
   return CV_OK;
@@ -232,7 +272,7 @@ static int hash_dir(hasher *k, const char *dir, const char *rel, int recursive, 
   if (rc) cv_error_set(err, rc, dir, 0, "reference key: out of memory");
   if (count) qsort(names, count, sizeof *names, compare_names);
   for (size_t i = 0; i < count && rc == CV_OK; i++) {
-    char path[4096], sub[4096];
+    char path[PATH_SIZE], sub[PATH_SIZE];
     struct stat st;
     if ((rc = join(path, sizeof path, err, "%s/%s", dir, names[i])) ||
         (rc = join(sub, sizeof sub, err, "%s/%s", rel, names[i])))
@@ -248,8 +288,9 @@ static int hash_dir(hasher *k, const char *dir, const char *rel, int recursive, 
   return rc;
 }
 
-/* Everything that decides a reference's pixels besides the sources. */
-static int settings_text(const cv_test_ref_scene *rs, const cv_scene *scene,
+/* Everything that decides a reference's pixels besides the sources. The
+ * spp is rs's, so a copy of an entry with another ref_spp has its own key. */
+static int settings_text(const cv_ref_scene *rs, const cv_scene *scene,
                          const cv_render_settings *st, char *out, size_t size, cv_error *err) {
   cv_camera cam;
   cv_scene_camera(scene, &cam);
@@ -258,44 +299,56 @@ static int settings_text(const cv_test_ref_scene *rs, const cv_scene *scene,
               "|%s|%s|camera index %d|%dx%d|spp %u|seed %#x|depth %d rr %d strategy %d|"
               "camera %a %a %a / %a %a %a / %a %a %a / %a",
               rs->name, rs->path, rs->camera_index, st->width, st->height, rs->ref_spp,
-              (unsigned)CV_TEST_REFERENCE_SEED, st->max_depth, st->rr_start_depth,
-              (int)st->strategy, cam.position[0], cam.position[1], cam.position[2], cam.forward[0],
-              cam.forward[1], cam.forward[2], cam.up[0], cam.up[1], cam.up[2], cam.vfov_degrees);
+              (unsigned)CV_REFERENCE_SEED, st->max_depth, st->rr_start_depth, (int)st->strategy,
+              cam.position[0], cam.position[1], cam.position[2], cam.forward[0], cam.forward[1],
+              cam.forward[2], cam.up[0], cam.up[1], cam.up[2], cam.vfov_degrees);
 }
 
-int cv_test_reference_key(const cv_test_ref_scene *rs, const cv_scene *scene,
-                          const cv_render_settings *settings, char key[CV_TEST_REFERENCE_KEY_SIZE],
-                          cv_error *err) {
+/* What the key hashes, in words, from key_sources (for an attribute of the
+ * files written, so it stays true when the table changes). */
+static void key_inputs_text(char *out, size_t size) {
+  size_t used = (size_t)snprintf(out, size, "FNV-1a of the settings");
+  for (size_t i = 0; i < NUM_KEY_SOURCES && used < size; i++) {
+    const key_source *ks = &key_sources[i];
+    used += (size_t)snprintf(out + used, size - used, ", %s%s%s", ks->path,
+                             ks->is_dir && ks->recursive ? "/**" : "",
+                             !ks->is_dir  ? ""
+                             : ks->c_only ? "/*.c|h"
+                                          : "/*");
+  }
+  if (used < size)
+    snprintf(out + used, size - used, ", the scene file's directory; tests/reference_scenes.c");
+}
+
+int cv_reference_key(const cv_ref_paths *p, const cv_ref_scene *rs, const cv_scene *scene,
+                     const cv_render_settings *settings, char key[CV_REFERENCE_KEY_SIZE],
+                     cv_error *err) {
   hasher k = {0xCBF29CE484222325ull};
-  char text[1024], root[4096], path[4096];
+  char text[1024], path[PATH_SIZE];
   int rc = settings_text(rs, scene, settings, text, sizeof text, err);
   if (rc) return rc;
   hash_string(&k, text);
-  if ((rc = source_root(root, sizeof root, err)) ||
-      (rc = join(path, sizeof path, err, "%s/worker", root)) ||
-      (rc = hash_dir(&k, path, "worker", 0, 1, err)))
-    return rc;
-  /* Only the moments of proto/: the rest is protocol code that grows
-   * without changing an image. */
-  static const char *const proto_files[] = {"proto/cv_moments.h", "proto/moments.c"};
-  for (size_t i = 0; i < 2; i++)
-    if ((rc = join(path, sizeof path, err, "%s/%s", root, proto_files[i])) ||
-        (rc = hash_file(&k, path, proto_files[i], err)))
+  for (size_t i = 0; i < NUM_KEY_SOURCES; i++) {
+    const key_source *ks = &key_sources[i];
+    if ((rc = join(path, sizeof path, err, "%s/%s", p->source_root, ks->path)) ||
+        (rc = ks->is_dir ? hash_dir(&k, path, ks->path, ks->recursive, ks->c_only, err)
+                         : hash_file(&k, path, ks->path, err)))
       return rc;
+  }
   if (!rs->builtin) {
     /* The whole directory of the scene file: materials, buffers, textures. */
-    if ((rc = scene_file(rs, path, sizeof path, err))) return rc;
+    if ((rc = scene_file(p, rs, path, sizeof path, err))) return rc;
     char *slash = strrchr(path, '/');
     if (slash) *slash = '\0';
     if ((rc = hash_dir(&k, path, "scene", 1, 0, err))) return rc;
   }
-  snprintf(key, CV_TEST_REFERENCE_KEY_SIZE, "%016" PRIx64, k.h);
+  snprintf(key, CV_REFERENCE_KEY_SIZE, "%016" PRIx64, k.h);
   return CV_OK;
 }
 
 /* ---- reading and writing ---- */
 
-void cv_test_reference_free(cv_test_reference *r) {
+void cv_reference_free(cv_reference *r) {
   if (!r) return;
   free(r->mean);
   free(r->variance);
@@ -327,10 +380,11 @@ static int interleave(const cv_image *img, const char *const names[3], int non_n
 }
 
 /* Reads the reference at path into r if it is there and of this key:
- * CV_OK; CV_ENOTFOUND if absent or of another key (stored key, or "" if
- * none, in stored_key); another code, with err, if the file is broken. */
-static int reference_read(const char *path, const char *key, cv_test_reference *r,
-                          char stored_key[CV_TEST_REFERENCE_KEY_SIZE], cv_error *err) {
+ * CV_OK; CV_ENOTFOUND, err untouched, if absent or of another key (stored
+ * key, or "" if none, in stored_key): not an error, the caller goes on to
+ * the next place; another code, with err, if the file is broken. */
+static int reference_read(const char *path, const char *key, cv_reference *r,
+                          char stored_key[CV_REFERENCE_KEY_SIZE], cv_error *err) {
   memset(r, 0, sizeof *r);
   if (stored_key) stored_key[0] = '\0';
   if (access(path, F_OK) != 0) return CV_ENOTFOUND;
@@ -339,7 +393,7 @@ static int reference_read(const char *path, const char *key, cv_test_reference *
   if (rc) return rc;
   const char *stored = cv_image_attribute_value(&img, KEY_ATTRIBUTE);
   const char *spp = cv_image_attribute_value(&img, "converge:spp");
-  if (stored && stored_key) snprintf(stored_key, CV_TEST_REFERENCE_KEY_SIZE, "%s", stored);
+  if (stored && stored_key) snprintf(stored_key, CV_REFERENCE_KEY_SIZE, "%s", stored);
   if (!stored || strcmp(stored, key) != 0) {
     cv_image_free(&img);
     return CV_ENOTFOUND;
@@ -356,7 +410,7 @@ static int reference_read(const char *path, const char *key, cv_test_reference *
   }
   cv_image_free(&img);
   if (rc) {
-    cv_test_reference_free(r);
+    cv_reference_free(r);
     return cv_error_set(err, rc, path, 0,
                         "reference of key %s is not %dx%d with finite R,G,B and variance.R/G/B "
                         "and converge:spp",
@@ -365,6 +419,7 @@ static int reference_read(const char *path, const char *key, cv_test_reference *
   return CV_OK;
 }
 
+/* Progress on a terminal only: a reference takes a minute or more. */
 typedef struct progress {
   const char *label;
   double start, last;
@@ -384,12 +439,14 @@ static int progress_cb(void *user, uint64_t done, uint64_t total) {
 
 /* Renders rs's reference on all cores and writes it to path (through a
  * temporary file, so an interrupted render leaves no half file). Only R,G,B
- * and variance.R/G/B: what the tests read, and small enough to commit. */
-static int reference_render(const cv_test_ref_scene *rs, const cv_scene *scene,
+ * and variance.R/G/B: what the readers use (the mean, and its variance for
+ * taking the reference's own noise out of their errors), and small enough
+ * to commit. */
+static int reference_render(const cv_ref_scene *rs, const cv_scene *scene,
                             const cv_render_settings *base, const char *path, const char *key,
                             double *seconds, cv_error *err) {
   cv_render_settings st = *base;
-  st.seed = CV_TEST_REFERENCE_SEED;
+  st.seed = CV_REFERENCE_SEED;
   st.threads = 0;
   cv_moments m;
   int rc = cv_moments_init(&m, 0, 0, SIDE, SIDE);
@@ -421,22 +478,20 @@ static int reference_render(const cv_test_ref_scene *rs, const cv_scene *scene,
     }
   }
   cv_film_free(&film);
-  char spp[32], seed[32], text[1024];
+  if (rc) cv_error_set(err, rc, rs->name, 0, "reference: out of memory");
+  char spp[32], seed[32], text[1024], inputs[512];
   snprintf(spp, sizeof spp, "%u", rs->ref_spp);
-  snprintf(seed, sizeof seed, "%#x", (unsigned)CV_TEST_REFERENCE_SEED);
+  snprintf(seed, sizeof seed, "%#x", (unsigned)CV_REFERENCE_SEED);
+  key_inputs_text(inputs, sizeof inputs);
   if (rc == CV_OK) rc = settings_text(rs, scene, &st, text, sizeof text, err);
-  if (rc == CV_OK &&
-      ((rc = cv_image_set_attribute(&img, KEY_ATTRIBUTE, key)) ||
-       (rc = cv_image_set_attribute(&img, "converge:spp", spp)) ||
-       (rc = cv_image_set_attribute(&img, "converge:seed", seed)) ||
-       (rc = cv_image_set_attribute(&img, "converge:scene", rs->path)) ||
-       (rc = cv_image_set_attribute(&img, "converge:reference_settings", text)) ||
-       (rc = cv_image_set_attribute(&img, "converge:reference_key_inputs",
-                                    "FNV-1a of the settings, worker/*.c|h, proto/cv_moments.h, "
-                                    "proto/moments.c, the scene file's directory; "
-                                    "tests/reference_scenes.c"))))
+  if (rc == CV_OK && ((rc = cv_image_set_attribute(&img, KEY_ATTRIBUTE, key)) ||
+                      (rc = cv_image_set_attribute(&img, "converge:spp", spp)) ||
+                      (rc = cv_image_set_attribute(&img, "converge:seed", seed)) ||
+                      (rc = cv_image_set_attribute(&img, "converge:scene", rs->path)) ||
+                      (rc = cv_image_set_attribute(&img, "converge:reference_settings", text)) ||
+                      (rc = cv_image_set_attribute(&img, "converge:reference_key_inputs", inputs))))
     cv_error_set(err, rc, rs->name, 0, "reference: cannot set an EXR attribute");
-  char tmp[4096];
+  char tmp[PATH_SIZE];
   if (rc == CV_OK) rc = join(tmp, sizeof tmp, err, "%s.tmp-%ld.exr", path, (long)getpid());
   if (rc == CV_OK) {
     if ((rc = cv_exr_write(tmp, &img, err)) == CV_OK && rename(tmp, path) != 0)
@@ -449,24 +504,37 @@ static int reference_render(const cv_test_ref_scene *rs, const cv_scene *scene,
 
 /* ---- the lookup ---- */
 
-int cv_test_reference_get(const cv_test_ref_scene *rs, const cv_scene *scene,
-                          const cv_render_settings *settings, const char *cache_dir,
-                          cv_test_reference *out, cv_error *err) {
+const char *cv_reference_origin_name(cv_reference_origin o) {
+  switch (o) {
+    case CV_REFERENCE_COMMITTED:
+      return "committed";
+    case CV_REFERENCE_CACHED:
+      return "cached";
+    case CV_REFERENCE_RENDERED:
+      return "rendered now";
+  }
+  return "?";
+}
+
+int cv_reference_get(const cv_ref_paths *p, const cv_ref_scene *rs, const cv_scene *scene,
+                     const cv_render_settings *settings, cv_reference *out, cv_error *err) {
   memset(out, 0, sizeof *out);
-  char key[CV_TEST_REFERENCE_KEY_SIZE], committed[4096], cached[4096];
-  char committed_key[CV_TEST_REFERENCE_KEY_SIZE];
-  int rc = cv_test_reference_key(rs, scene, settings, key, err);
-  if (rc || (rc = committed_path(rs, committed, sizeof committed, err)) ||
-      (rc = join(cached, sizeof cached, err, "%s/%s-%s.exr", cache_dir, rs->name, key)))
+  char key[CV_REFERENCE_KEY_SIZE], committed[PATH_SIZE] = "", cached[PATH_SIZE];
+  char committed_key[CV_REFERENCE_KEY_SIZE] = "";
+  int rc = cv_reference_key(p, rs, scene, settings, key, err);
+  if (rc || (rc = join(cached, sizeof cached, err, "%s/%s-%s.exr", p->cache_dir, rs->name, key)))
     return rc;
-  rc = reference_read(committed, key, out, committed_key, err);
-  if (rc != CV_ENOTFOUND) {
-    out->origin = CV_TEST_REFERENCE_COMMITTED;
-    return rc;
+  if (p->committed_dir[0]) {
+    if ((rc = committed_path(p, rs, committed, sizeof committed, err))) return rc;
+    rc = reference_read(committed, key, out, committed_key, err);
+    if (rc != CV_ENOTFOUND) {
+      out->origin = CV_REFERENCE_COMMITTED;
+      return rc;
+    }
   }
   rc = reference_read(cached, key, out, NULL, err);
   if (rc == CV_OK) {
-    out->origin = CV_TEST_REFERENCE_CACHED;
+    out->origin = CV_REFERENCE_CACHED;
     return rc;
   }
   if (rc != CV_ENOTFOUND) {
@@ -476,44 +544,53 @@ int cv_test_reference_get(const cv_test_ref_scene *rs, const cv_scene *scene,
             cv_error_format(err, buf, sizeof buf));
     cv_error_clear(err);
   }
-  char why[4096 + 200];
-  if (access(committed, F_OK) != 0)
-    snprintf(why, sizeof why, "missing (no %s)", committed);
-  else
-    snprintf(why, sizeof why, "stale (%s has key %s, the sources and settings give %s)", committed,
-             committed_key[0] ? committed_key : "none", key);
-  fprintf(stderr,
-          "\n*** NOTE: the committed reference for %s is %s: rendering %u spp into %s (slow; run "
-          "scripts/update-references.sh to commit fresh ones) ***\n",
-          rs->name, why, rs->ref_spp, cached);
-  if (mkdir_p(cache_dir) != 0)
-    return cv_error_set(err, CV_EIO, cache_dir, 0, "cannot create the reference cache: %s",
-                        strerror(errno));
+  if (!committed[0]) {
+    fprintf(stderr,
+            "\n*** NOTE: no reference for %s of key %s in the cache: rendering %u spp into %s "
+            "(slow; later runs reuse it) ***\n",
+            rs->name, key, rs->ref_spp, cached);
+  } else {
+    char why[PATH_SIZE + 200];
+    if (access(committed, F_OK) != 0)
+      snprintf(why, sizeof why, "missing (no %s)", committed);
+    else
+      snprintf(why, sizeof why, "stale (%s has key %s, the sources and settings give %s)",
+               committed, committed_key[0] ? committed_key : "none", key);
+    fprintf(stderr,
+            "\n*** NOTE: the committed reference for %s is %s: rendering %u spp into %s (slow; run "
+            "scripts/update-references.sh to commit fresh ones) ***\n",
+            rs->name, why, rs->ref_spp, cached);
+  }
+  if ((rc = mkdir_p(p->cache_dir, err))) return rc;
   double seconds = 0.0;
   if ((rc = reference_render(rs, scene, settings, cached, key, &seconds, err))) return rc;
   fprintf(stderr, "*** %s reference rendered in %.1f s ***\n", rs->name, seconds);
   rc = reference_read(cached, key, out, NULL, err);
   if (rc == CV_ENOTFOUND) rc = cv_error_set(err, CV_EIO, cached, 0, "reference vanished");
-  out->origin = CV_TEST_REFERENCE_RENDERED;
+  out->origin = CV_REFERENCE_RENDERED;
   return rc;
 }
 
-int cv_test_reference_update(const cv_test_ref_scene *rs, int force, int *changed, cv_error *err) {
+int cv_reference_update(const cv_ref_paths *p, const cv_ref_scene *rs, int force, int *changed,
+                        cv_error *err) {
   if (changed) *changed = 0;
+  if (!p->committed_dir[0])
+    return cv_error_set(err, CV_EINVAL, rs->name, 0, "no committed references directory given");
   cv_scene *scene = NULL;
   cv_render_settings st;
-  int rc = cv_test_ref_scene_load(rs, &scene, &st, err);
+  int rc = cv_ref_scene_load(p, rs, &scene, &st, err);
   if (rc) return rc;
-  char key[CV_TEST_REFERENCE_KEY_SIZE], stored[CV_TEST_REFERENCE_KEY_SIZE], path[4096];
-  cv_test_reference r;
-  if ((rc = cv_test_reference_key(rs, scene, &st, key, err)) ||
-      (rc = committed_path(rs, path, sizeof path, err))) {
+  char key[CV_REFERENCE_KEY_SIZE], stored[CV_REFERENCE_KEY_SIZE], path[PATH_SIZE];
+  cv_reference r;
+  if ((rc = cv_reference_key(p, rs, scene, &st, key, err)) ||
+      (rc = committed_path(p, rs, path, sizeof path, err))) {
     cv_scene_free(scene);
     return rc;
   }
   rc = reference_read(path, key, &r, stored, err);
-  cv_test_reference_free(&r);
-  if (rc == CV_OK && !force) {
+  cv_reference_free(&r);
+  int up_to_date = rc == CV_OK;
+  if (up_to_date && !force) {
     printf("%-26s up to date (key %s)\n", rs->name, key);
     cv_scene_free(scene);
     return CV_OK;
@@ -523,16 +600,12 @@ int cv_test_reference_update(const cv_test_ref_scene *rs, int force, int *change
     printf("%-26s replacing a broken file: %s\n", rs->name, cv_error_format(err, buf, sizeof buf));
     cv_error_clear(err);
   }
-  char dir[4096];
-  snprintf(dir, sizeof dir, "%s", path);
-  char *slash = strrchr(dir, '/');
-  if (slash) *slash = '\0';
-  if (mkdir_p(dir) != 0) {
+  if ((rc = mkdir_p(p->committed_dir, err))) {
     cv_scene_free(scene);
-    return cv_error_set(err, CV_EIO, dir, 0, "cannot create: %s", strerror(errno));
+    return rc;
   }
   printf("%-26s %s (key %s -> %s): rendering %u spp ...\n", rs->name,
-         rc == CV_OK ? "forced" : "stale", stored[0] ? stored : "none", key, rs->ref_spp);
+         up_to_date ? "forced" : "stale", stored[0] ? stored : "none", key, rs->ref_spp);
   fflush(stdout);
   double seconds = 0.0;
   rc = reference_render(rs, scene, &st, path, key, &seconds, err);

@@ -1,5 +1,5 @@
 /* test_estimate_accuracy.c: the error estimator (daemon/cv_estimate.h)
- * against the true error, on the 9 shared scenes (tests/reference_scenes.c).
+ * against the true error, on the 9 reference scenes (tests/reference_scenes.h).
  *
  * For every scene and each of NUM_SEEDS seeds, one sample sequence at
  * 128x128: [0,4), then [4,16) merged in, then 64 and 256 spp. Each film is
@@ -54,7 +54,7 @@
 #endif
 #endif
 
-#define SIDE CV_TEST_REFERENCE_SIDE
+#define SIDE CV_REFERENCE_SIDE
 #define NUM_SEEDS 3 /* seeds 1..NUM_SEEDS */
 #define REL_EPS 0.01
 #define CACHE_DIR "reference-cache" /* the working dir is the build's tests/ */
@@ -149,9 +149,10 @@ static void check_median(const char *scene, uint32_t spp, const char *what,
     snprintf(list + used, sizeof list - used, "%s%.2f", k ? ", " : "", ratios[k]);
   }
   if (!isfinite(median))
-    fail("%-26s %4u spp %-6s median ratio n/a (seeds: %s): a true value is not positive (for "
-         "the mean: the reference's noise exceeds the error)",
-         scene, spp, what, list);
+    fail(
+        "%-26s %4u spp %-6s median ratio n/a (seeds: %s): a true value is not positive (for "
+        "the mean: the reference's noise exceeds the error)",
+        scene, spp, what, list);
   else
     fail("%-26s %4u spp %-6s median est/true %.3f outside [%.2f, %.2f] (seeds: %s)", scene, spp,
          what, median, b.lo, b.hi, list);
@@ -178,7 +179,7 @@ typedef struct truth {
   double p[NUM_PCT];
 } truth;
 
-static truth true_error(const float *x, const cv_test_reference *ref, double *scratch) {
+static truth true_error(const float *x, const cv_reference *ref, double *scratch) {
   size_t n = (size_t)SIDE * SIDE * 3;
   double sum = 0.0, noise = 0.0;
   for (size_t i = 0; i < n; i++) {
@@ -193,7 +194,7 @@ static truth true_error(const float *x, const cv_test_reference *ref, double *sc
   return t;
 }
 
-static double reference_noise(const cv_test_reference *ref) {
+static double reference_noise(const cv_reference *ref) {
   size_t n = (size_t)SIDE * SIDE * 3;
   double noise = 0.0;
   for (size_t i = 0; i < n; i++)
@@ -202,18 +203,6 @@ static double reference_noise(const cv_test_reference *ref) {
 }
 
 /* ---- one scene ---- */
-
-static const char *origin_name(cv_test_reference_origin o) {
-  switch (o) {
-    case CV_TEST_REFERENCE_COMMITTED:
-      return "committed";
-    case CV_TEST_REFERENCE_CACHED:
-      return "build cache";
-    case CV_TEST_REFERENCE_RENDERED:
-      return "rendered now";
-  }
-  return "?";
-}
 
 static void print_header(void) {
   printf("%-26s %4s %s | %-27s %6s | %-27s %6s | %-27s %6s | %-27s %6s | %6s %6s %5s %5s %5s\n",
@@ -224,12 +213,12 @@ static void print_header(void) {
 
 /* Runs one scene; returns 0 if it ran (pass or fail), 1 if its files are
  * missing (a failure, counted in main). */
-static int run_scene(const cv_test_ref_scene *rs, double *seconds) {
+static int run_scene(const cv_ref_paths *paths, const cv_ref_scene *rs, double *seconds) {
   char buf[CV_ERROR_MESSAGE_MAX + 300];
   cv_error err = {0};
   cv_scene *scene = NULL;
   cv_render_settings st;
-  int rc = cv_test_ref_scene_load(rs, &scene, &st, &err);
+  int rc = cv_ref_scene_load(paths, rs, &scene, &st, &err);
   if (rc == CV_ENOTFOUND) {
     printf("%-26s MISSING: %s\n", rs->name, cv_error_format(&err, buf, sizeof buf));
     return 1;
@@ -238,8 +227,8 @@ static int run_scene(const cv_test_ref_scene *rs, double *seconds) {
     fail("%-26s cannot load: %s", rs->name, cv_error_format(&err, buf, sizeof buf));
     return 0;
   }
-  cv_test_reference ref;
-  rc = cv_test_reference_get(rs, scene, &st, CACHE_DIR, &ref, &err);
+  cv_reference ref;
+  rc = cv_reference_get(paths, rs, scene, &st, &ref, &err);
   if (rc) {
     fail("%-26s no reference: %s", rs->name, cv_error_format(&err, buf, sizeof buf));
     cv_scene_free(scene);
@@ -248,7 +237,7 @@ static int run_scene(const cv_test_ref_scene *rs, double *seconds) {
   double t0 = now();
   double ref_noise = reference_noise(&ref);
   printf("%-26s reference: %u spp, %s, key %s, its own relMSE %.2e\n", rs->name, ref.spp,
-         origin_name(ref.origin), ref.key, ref_noise);
+         cv_reference_origin_name(ref.origin), ref.key, ref_noise);
 
   size_t count = (size_t)SIDE * SIDE * 3;
   float *denoised = malloc(count * sizeof *denoised);
@@ -284,8 +273,8 @@ static int run_scene(const cv_test_ref_scene *rs, double *seconds) {
       cv_denoise_guides g = cv_denoise_guides_of_film(&film);
       if ((rc = cv_denoiser_new(NULL, &d, &err)) || (rc = cv_denoiser_commit(d, &g, &err)) ||
           (rc = cv_denoiser_execute(d, film.color, denoised))) {
-        fail("%-26s %4u spp seed %d denoiser failed: %s (%s)", rs->name, spp, seed,
-             cv_strerror(rc), cv_error_format(&err, buf, sizeof buf));
+        fail("%-26s %4u spp seed %d denoiser failed: %s (%s)", rs->name, spp, seed, cv_strerror(rc),
+             cv_error_format(&err, buf, sizeof buf));
         cv_denoiser_release(d);
         cv_film_free(&film);
         continue;
@@ -319,8 +308,7 @@ static int run_scene(const cv_test_ref_scene *rs, double *seconds) {
         ratios[s][1 + k][seed - 1] =
             render_cell(rs->name, spp, seed, pct_names[k], pest, pse, td.p[k], pct_bounds(spp),
                         ratio[1 + k], sizeof ratio[1 + k]);
-        snprintf(cells[1 + k], sizeof cells[1 + k], "%9.3e +- %7.1e / %9.3e", pest, pse,
-                 td.p[k]);
+        snprintf(cells[1 + k], sizeof cells[1 + k], "%9.3e +- %7.1e / %9.3e", pest, pse, td.p[k]);
       }
       /* The noisy image's own estimate (v is unbiased): a check on the film,
        * reported only. */
@@ -328,9 +316,9 @@ static int run_scene(const cv_test_ref_scene *rs, double *seconds) {
       snprintf(noisy, sizeof noisy, "%5.2f %5.2f",
                tn.corrected > 0.0 ? noisy_est / tn.corrected : (double)NAN,
                tn.corrected > 0.0 ? noisy_v / tn.corrected : (double)NAN);
-      printf("%-26s %4u %d | %s %s | %s %s | %s %s | %s %s | %6zu %6zu %5.1f %s\n", rs->name,
-             spp, seed, cells[0], ratio[0], cells[1], ratio[1], cells[2], ratio[2], cells[3],
-             ratio[3], cv_estimator_blocks(e), cv_estimator_outliers(e),
+      printf("%-26s %4u %d | %s %s | %s %s | %s %s | %s %s | %6zu %6zu %5.1f %s\n", rs->name, spp,
+             seed, cells[0], ratio[0], cells[1], ratio[1], cells[2], ratio[2], cells[3], ratio[3],
+             cv_estimator_blocks(e), cv_estimator_outliers(e),
              td.raw > 0.0 ? 100.0 * ref_noise / td.raw : 0.0, noisy);
       fflush(stdout);
     }
@@ -344,13 +332,13 @@ static int run_scene(const cv_test_ref_scene *rs, double *seconds) {
     for (int k = 0; k < NUM_PCT; k++)
       check_median(rs->name, spps[s], pct_names[k], ratios[s][1 + k], pct_bounds(spps[s]),
                    cells[1 + k], sizeof cells[1 + k]);
-    printf("%-26s %4u median over %d seeds: relMSE %s  p90 %s  p95 %s  p99 %s\n", rs->name,
-           spps[s], NUM_SEEDS, cells[0], cells[1], cells[2], cells[3]);
+    printf("%-26s %4u median over %d seeds: relMSE %s  p90 %s  p95 %s  p99 %s\n", rs->name, spps[s],
+           NUM_SEEDS, cells[0], cells[1], cells[2], cells[3]);
   }
   cv_estimator_release(e);
   free(denoised);
   free(scratch);
-  cv_test_reference_free(&ref);
+  cv_reference_free(&ref);
   cv_scene_free(scene);
   *seconds = now() - t0;
   return 0;
@@ -358,26 +346,26 @@ static int run_scene(const cv_test_ref_scene *rs, double *seconds) {
 
 /* ---- the references' update mode ---- */
 
-static int update_references(int argc, char **argv) {
+static int update_references(const cv_ref_paths *paths, int argc, char **argv) {
   int force = 0, named = 0, failed = 0, written = 0;
   for (int i = 0; i < argc; i++) {
     if (strcmp(argv[i], "--force") == 0)
       force = 1;
-    else if (!cv_test_ref_scene_find(argv[i])) {
+    else if (!cv_ref_scene_find(argv[i])) {
       fprintf(stderr, "test_estimate_accuracy: no scene called '%s'\n", argv[i]);
       return 2;
     } else
       named = 1;
   }
   size_t n;
-  const cv_test_ref_scene *all = cv_test_ref_scenes(&n);
+  const cv_ref_scene *all = cv_ref_scenes(&n);
   for (size_t i = 0; i < n; i++) {
     int wanted = !named;
     for (int a = 0; a < argc; a++) wanted |= strcmp(argv[a], all[i].name) == 0;
     if (!wanted) continue;
     cv_error err = {0};
     int changed = 0;
-    if (cv_test_reference_update(&all[i], force, &changed, &err)) {
+    if (cv_reference_update(paths, &all[i], force, &changed, &err)) {
       char buf[CV_ERROR_MESSAGE_MAX + 300];
       printf("%-26s FAILED: %s\n", all[i].name, cv_error_format(&err, buf, sizeof buf));
       failed++;
@@ -390,8 +378,12 @@ static int update_references(int argc, char **argv) {
 
 int main(int argc, char **argv) {
   setvbuf(stdout, NULL, _IOLBF, 0);
+  cv_ref_paths paths;
+  cv_error err = {0};
+  if (cv_ref_paths_from_test_env(&paths, CACHE_DIR, &err))
+    CV_FAIL("reference paths: %s", err.message);
   if (argc > 1 && strcmp(argv[1], "--update-references") == 0)
-    return update_references(argc - 2, argv + 2);
+    return update_references(&paths, argc - 2, argv + 2);
 #ifdef SANITIZED
   /* The figures are the release build's; a sanitizer build is for memory
    * and undefined behaviour, which the unit tests cover. */
@@ -401,16 +393,16 @@ int main(int argc, char **argv) {
   CV_SKIP("unoptimised build: the accuracy test runs in the release build");
 #endif
   size_t n;
-  const cv_test_ref_scene *all = cv_test_ref_scenes(&n);
+  const cv_ref_scene *all = cv_ref_scenes(&n);
   for (int a = 1; a < argc; a++)
-    if (!cv_test_ref_scene_find(argv[a])) CV_FAIL("no scene called '%s'", argv[a]);
+    if (!cv_ref_scene_find(argv[a])) CV_FAIL("no scene called '%s'", argv[a]);
 
   double t0 = now(), work = 0.0;
   int ran = 0, missing = 0;
   printf(
       "estimated vs true error of the default denoiser's output, %dx%d, seeds 1-%d (column s); "
-      "ratio = est / true\n(' ' within the bounds, '*' outside, '.' reported only). True relMSE: the "
-      "reference's noise subtracted;\ntrue percentiles: NOT corrected for it. refN%% = the "
+      "ratio = est / true\n(' ' within the bounds, '*' outside, '.' reported only). True relMSE: "
+      "the reference's noise subtracted;\ntrue percentiles: NOT corrected for it. refN%% = the "
       "reference's own relMSE / the raw true relMSE\n(how much of the true error is the "
       "reference's noise). nEst = cv_estimator_noisy_relmse / true relMSE of\nthe noisy image; "
       "nChk = mean v / (r^2 + eps) / true noisy relMSE (about 1 when reference and render\n"
@@ -423,7 +415,7 @@ int main(int argc, char **argv) {
     for (int a = 1; a < argc; a++) wanted |= strcmp(argv[a], all[i].name) == 0;
     if (!wanted) continue;
     double seconds = 0.0;
-    if (run_scene(&all[i], &seconds))
+    if (run_scene(&paths, &all[i], &seconds))
       missing++;
     else
       ran++;

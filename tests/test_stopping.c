@@ -37,7 +37,7 @@ static int compare_doubles(const void *a, const void *b) {
 
 /* True error of x (3/pixel) against the reference: the mean RelSE with the
  * reference's own noise taken out, or its p-quantile (p > 0). */
-static double true_error(const float *x, const cv_test_reference *ref, double p, double *scratch) {
+static double true_error(const float *x, const cv_reference *ref, double p, double *scratch) {
   size_t n = (size_t)ref->width * (size_t)ref->height * 3;
   double sum = 0.0, noise = 0.0;
   for (size_t i = 0; i < n; i++) {
@@ -54,7 +54,7 @@ static double true_error(const float *x, const cv_test_reference *ref, double p,
 /* One goal-driven render; the true error at its stop (in the goal's
  * metric), its spp and stop reason. */
 static int run_goal(const cv_scene *scene, const cv_render_settings *base, const cv_goal *goal,
-                    uint64_t seed, const cv_test_reference *ref, double *scratch, double *truth,
+                    uint64_t seed, const cv_reference *ref, double *scratch, double *truth,
                     uint32_t *spp, cv_stop_reason *why) {
   cv_render_settings rs = *base;
   rs.seed = seed;
@@ -81,18 +81,18 @@ static int run_goal(const cv_scene *scene, const cv_render_settings *base, const
   return 0;
 }
 
-static void run_scene(const cv_test_ref_scene *t) {
+static void run_scene(const cv_ref_paths *paths, const cv_ref_scene *t) {
   cv_scene *scene;
   cv_render_settings rs;
   cv_error err = {0};
-  int rc = cv_test_ref_scene_load(t, &scene, &rs, &err);
+  int rc = cv_ref_scene_load(paths, t, &scene, &rs, &err);
   if (rc == CV_ENOTFOUND) {
     printf("%-26s skipped: %s\n", t->name, err.message);
     return;
   }
   ASSERT_OK(rc);
-  cv_test_reference ref;
-  if (cv_test_reference_get(t, scene, &rs, "reference-cache", &ref, &err))
+  cv_reference ref;
+  if (cv_reference_get(paths, t, scene, &rs, &ref, &err))
     CV_FAIL("%s: no reference: %s", t->name, err.message);
   size_t n = (size_t)rs.width * (size_t)rs.height * 3;
   double *scratch = malloc(n * sizeof *scratch);
@@ -149,7 +149,7 @@ static void run_scene(const cv_test_ref_scene *t) {
     fflush(stdout);
   }
   free(scratch);
-  cv_test_reference_free(&ref);
+  cv_reference_free(&ref);
   cv_scene_free(scene);
 }
 
@@ -157,13 +157,19 @@ int main(int argc, char **argv) {
 #if defined(__SANITIZE_ADDRESS__) || !defined(__OPTIMIZE__)
   CV_SKIP("test_stopping runs in optimised, unsanitized builds only (hundreds of renders)");
 #endif
+  cv_ref_paths paths;
+  cv_error err = {0};
+  /* The working dir is the build's tests/, as for test_estimate_accuracy:
+   * the two share the reference cache. */
+  if (cv_ref_paths_from_test_env(&paths, "reference-cache", &err))
+    CV_FAIL("reference paths: %s", err.message);
   size_t count;
-  const cv_test_ref_scene *all = cv_test_ref_scenes(&count);
+  const cv_ref_scene *all = cv_ref_scenes(&count);
   double t0 = (double)clock();
   for (size_t i = 0; i < count; i++) {
     int wanted = argc < 2;
     for (int a = 1; a < argc; a++) wanted |= strcmp(argv[a], all[i].name) == 0;
-    if (wanted) run_scene(&all[i]);
+    if (wanted) run_scene(&paths, &all[i]);
   }
   printf("cpu %.0f s\n", ((double)clock() - t0) / CLOCKS_PER_SEC);
   if (num_failures) {
