@@ -12,6 +12,7 @@
  * skipped; the benchmark itself never fails on a number. */
 #include "cv_denoise.h"
 #include "cv_image.h"
+#include "cv_monotonic.h"
 #include "cv_render.h"
 #include "reference_scenes.h"
 
@@ -48,12 +49,6 @@ enum { NUM_SPPS = sizeof spps / sizeof spps[0] };
 /* The reference scenes (borrowed from the library) and how many. */
 static const cv_ref_scene *scenes;
 static size_t num_scenes;
-
-static double now(void) {
-  struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
 
 static double load_average(void) {
   double l[1];
@@ -113,16 +108,16 @@ static int run_denoiser(const char *name, const cv_film *in, float *out, double 
     return rc;
   }
   cv_denoise_guides g = cv_denoise_guides_of_film(in);
-  double t0 = now();
+  double t0 = cv__monotonic_seconds();
   rc = cv_denoiser_commit(d, &g, &err);
-  double t1 = now();
+  double t1 = cv__monotonic_seconds();
   if (rc) {
     snprintf(why, why_size, "commit: %s", cv_error_format(&err, buf, sizeof buf));
   } else {
     rc = cv_denoiser_execute(d, in->color, out);
     if (rc) snprintf(why, why_size, "execute: %s", cv_strerror(rc));
   }
-  double t2 = now();
+  double t2 = cv__monotonic_seconds();
   if (commit_s) *commit_s = t1 - t0;
   if (execute_s) *execute_s = t2 - t1;
   cv_denoiser_release(d);
@@ -278,9 +273,9 @@ static void bench_speed(double ms_per_mp[MAX_DENOISERS]) {
   }
   fprintf(stderr, "bench-denoise: rendering the %dx%d speed image, %d spp ...\n", TIMING_SIDE,
           TIMING_SIDE, TIMING_SPP);
-  double t0 = now();
+  double t0 = cv__monotonic_seconds();
   int rc = cv_render_image(scene, &st, 0, TIMING_SPP, &m, NULL, NULL);
-  double render_s = now() - t0;
+  double render_s = cv__monotonic_seconds() - t0;
   cv_scene_free(scene);
   cv_film in;
   if (rc || cv_film_from_moments(&in, &m, NULL)) {

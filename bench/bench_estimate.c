@@ -5,18 +5,13 @@
  * in ms per megapixel, and the share of a 64-spp pass that denoise +
  * estimate take beside the render. Prints figures; asserts nothing. */
 #include "cv_analysis.h"
+#include "cv_monotonic.h"
 #include "cv_render.h"
 
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
-
-static double now(void) {
-  struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
 
 static double load_average(void) {
   double l[1];
@@ -43,9 +38,9 @@ int main(int argc, char **argv) {
   rs.width = rs.height = side;
   cv_moments m;
   if (cv_moments_init(&m, 0, 0, side, side)) return 1;
-  double t0 = now();
+  double t0 = cv__monotonic_seconds();
   if (cv_render_image(scene, &rs, 0, spp, &m, NULL, NULL)) return 1;
-  double render_s = now() - t0;
+  double render_s = cv__monotonic_seconds() - t0;
   cv_film film;
   if (cv_film_from_moments(&film, &m, &err)) return 1;
   double mp = (double)side * side * 1e-6;
@@ -63,13 +58,13 @@ int main(int argc, char **argv) {
     if (!out || cv_denoiser_new(*name, &d, &err) || cv_estimator_new(&e, &err)) return 1;
     for (int round = 0; round < 4; round++) {
       cv_denoise_guides g = cv_denoise_guides_of_film(&film);
-      double a = now();
+      double a = cv__monotonic_seconds();
       if (cv_denoiser_commit(d, &g, &err)) return 1;
-      double b = now();
+      double b = cv__monotonic_seconds();
       if (cv_denoiser_execute(d, film.color, out)) return 1;
-      double c = now();
+      double c = cv__monotonic_seconds();
       if (cv_estimator_run(e, &film, d, out, &err)) return 1;
-      double dd = now();
+      double dd = cv__monotonic_seconds();
       if (b - a < best_commit) best_commit = b - a;
       if (c - b < best_exec) best_exec = c - b;
       if (dd - c < best_est) best_est = dd - c;

@@ -22,6 +22,7 @@
 #include "cv_frame_client.h"
 #include "cv_http_api.h"
 #include "cv_jobs.h"
+#include "cv_monotonic.h"
 #include "cv_store.h"
 #include "cv_wire.h"
 #include "cv_worker_server.h"
@@ -44,12 +45,6 @@ static cv_auth_key secret;
 static uint16_t port, http_port;
 static volatile int stop, http_stop;
 static int http_load = 1;
-
-static double now(void) {
-  struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
 
 typedef struct client {
   cv_frame_client link;
@@ -124,7 +119,7 @@ typedef struct latencies {
 
 /* One GET /api/jobs/1 on a new connection: its latency in ms, or -1. */
 static double get_job(void) {
-  double t0 = now();
+  double t0 = cv__monotonic_seconds();
   int fd = socket(AF_INET, SOCK_STREAM, 0);
   struct sockaddr_in a = {.sin_family = AF_INET, .sin_port = htons(http_port)};
   a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
@@ -143,7 +138,8 @@ static double get_job(void) {
     got += (size_t)k;
   close(fd);
   /* Only the status line is checked: "HTTP/1.1 200". */
-  return ok && got >= 12 && memcmp(buf + 9, "200", 3) == 0 ? 1e3 * (now() - t0) : -1.0;
+  return ok && got >= 12 && memcmp(buf + 9, "200", 3) == 0 ? 1e3 * (cv__monotonic_seconds() - t0)
+                                                           : -1.0;
 }
 
 static void *http_thread(void *arg) {
@@ -223,20 +219,20 @@ static int run(int workers) {
   if (http_load) pthread_create(&poller, NULL, http_thread, &lat);
   pthread_t *threads = calloc((size_t)workers, sizeof *threads);
   for (int i = 0; i < workers; i++) pthread_create(&threads[i], NULL, worker_thread, NULL);
-  double t0 = now(), busy = 0.0;
+  double t0 = cv__monotonic_seconds(), busy = 0.0;
   /* The slowest round's work (after the poll's wait) and where it went:
    * what a GET that arrived at its start waited for. */
   double worst[3] = {0.0, 0.0, 0.0};
   cv_farm_job_status st = {0};
   /* The daemon's loop: workers, HTTP, jobs. */
-  while (now() - t0 < 120.0) {
-    double a = now();
+  while (cv__monotonic_seconds() - t0 < 120.0) {
+    double a = cv__monotonic_seconds();
     cv_worker_server_poll(server, 10);
-    double b = now();
+    double b = cv__monotonic_seconds();
     cv_http_api_run(api);
-    double c = now();
+    double c = cv__monotonic_seconds();
     cv_jobs_poll(jobs, (uint64_t)(c * 1000.0));
-    double d = now();
+    double d = cv__monotonic_seconds();
     busy += d - a;
     double work[3] = {cv_worker_server_round_seconds(server), c - b, d - c};
     if (work[0] + work[1] + work[2] > worst[0] + worst[1] + worst[2])
@@ -244,7 +240,7 @@ static int run(int workers) {
     cv_farm_job_status_get(farm, job, &st);
     if (st.done) break;
   }
-  double seconds = now() - t0;
+  double seconds = cv__monotonic_seconds() - t0;
   http_stop = 1;
   /* The poller's last request needs the loop to be answered. */
   for (int i = 0; http_load && i < 100 && pthread_tryjoin_np(poller, NULL) != 0; i++) {

@@ -158,7 +158,7 @@ int cv_farm_add_scene(cv_farm *f, const char *path, const char *entry,
 
 int cv_farm_add_builtin_scene(cv_farm *f, const char *dir, const char *name,
                               unsigned char hash[CV_WIRE_HASH_BYTES], cv_error *err) {
-  /* The renderer's built-in scenes (worker/scene_builtin.c); checked here
+  /* The renderer's built-in scenes (worker/scene/scene_builtin.c); checked here
    * because a name no worker can load would never finish. */
   static const char *const builtins[] = {"cornell-box"};
   int known = 0;

@@ -49,28 +49,28 @@ c_tests += [['test_store', 'unit', [store_dep], 60]]
 # --- the worker program (worker/inflight.c: how many units it holds) ---
 c_tests += [['test_inflight', 'unit', [inflight_dep], 30]]
 
-# --- renderer core (worker/: integrator, BSDF, lights, environment) ---
+# --- renderer core (worker/render/: integrator, BSDF, lights; worker/scene/: environment) ---
 c_tests += [['test_bsdf', 'unit', [], 60]]
 c_tests += [['test_determinism', 'unit', [], 60]]
 c_tests += [['test_furnace', 'accuracy', [], 120]]
 c_tests += [['test_analytic', 'accuracy', [], 120]]
 c_tests += [['test_strategies', 'accuracy', [], 240]]
 
-# --- OBJ/MTL and textures (worker/scene_obj.c, worker/texture.c) ---
+# --- OBJ/MTL and textures (worker/scene/scene_obj.c, worker/scene/texture.c) ---
 c_tests += [['test_obj_loader', 'unit', [], 30]]
 c_tests += [['test_textures', 'unit', [png_dep, jpeg_dep], 30]]
 
-# --- glTF (worker/scene_gltf.c) ---
+# --- glTF (worker/scene/scene_gltf.c) ---
 c_tests += [['test_gltf_loader', 'unit', [], 60]]
 c_tests += [['test_scene_confine', 'unit', [], 60]]
 c_tests += [['test_obj_gltf_pair', 'accuracy', [], 120]]
 # (glTF tests go here)
 
-# --- denoisers (daemon/cv_denoise.h): tests that every denoiser must pass ---
+# --- denoisers (daemon/analysis/cv_denoise.h): tests that every denoiser must pass ---
 c_tests += [['test_denoise', 'unit', [], 60]]
 # (denoiser tests go here)
 
-# --- error estimator (daemon/: ncx2, mixture, estimate) ---
+# --- error estimator (daemon/analysis/: ncx2, mixture, estimate) ---
 c_tests += [['test_ncx2', 'unit', [], 60]]
 c_tests += [['test_estimate', 'unit', [], 120]]
 c_tests += [['test_goal', 'unit', [], 30]]

@@ -5,6 +5,7 @@
 
 #include "cv_film.h"
 #include "cv_image.h"
+#include "cv_monotonic.h"
 
 #include <dirent.h>
 #include <errno.h>
@@ -32,12 +33,9 @@
  * change to any of these files stales every reference; a file outside them
  * does not, so list only what decides an image.
  *
- * ONE table on purpose: the renderer is moving from worker/ into
- * worker/scene/ (the loaders) and worker/render/ (the path tracer) while the
- * worker process stays in worker/. After that move, replace the "worker"
- * row by {"worker/scene", 1, 0, 1} and {"worker/render", 1, 0, 1} (then the
- * worker process no longer stales the references), and re-render the
- * committed references (scripts/update-references.sh): every key changes.
+ * The renderer is worker/scene/ (the loaders) and worker/render/ (the
+ * path tracer); the worker process in worker/ itself changes no image, so
+ * it is left out.
  * Rows are hashed in this order. */
 typedef struct key_source {
   const char *path;
@@ -46,7 +44,8 @@ typedef struct key_source {
   int c_only;    /* directories: only the .c and .h files */
 } key_source;
 static const key_source key_sources[] = {
-    {"worker", 1, 0, 1}, /* the renderer (and, until the move, the worker process) */
+    {"worker/scene", 1, 1, 1},
+    {"worker/render", 1, 1, 1},
     /* Only the moments of proto/: the rest is protocol code that grows
      * without changing an image. */
     {"proto/cv_moments.h", 0, 0, 0},
@@ -86,12 +85,6 @@ const cv_ref_scene *cv_ref_scene_find(const char *name) {
   for (size_t i = 0; name && i < NUM_SCENES; i++)
     if (strcmp(scenes[i].name, name) == 0) return &scenes[i];
   return NULL;
-}
-
-static double now(void) {
-  struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
 /* ---- where things are ---- */
@@ -427,7 +420,7 @@ typedef struct progress {
 
 static int progress_cb(void *user, uint64_t done, uint64_t total) {
   progress *p = user;
-  double t = now();
+  double t = cv__monotonic_seconds();
   if (t - p->last < 1.0 && done < total) return 0;
   p->last = t;
   double eta = done ? (t - p->start) * (double)(total - done) / (double)done : 0.0;
@@ -451,10 +444,10 @@ static int reference_render(const cv_ref_scene *rs, const cv_scene *scene,
   cv_moments m;
   int rc = cv_moments_init(&m, 0, 0, SIDE, SIDE);
   if (rc) return cv_error_set(err, rc, rs->name, 0, "reference: out of memory");
-  progress p = {rs->name, now(), 0.0};
-  double t0 = now();
+  progress p = {rs->name, cv__monotonic_seconds(), 0.0};
+  double t0 = cv__monotonic_seconds();
   rc = cv_render_image(scene, &st, 0, rs->ref_spp, &m, isatty(2) ? progress_cb : NULL, &p);
-  if (seconds) *seconds = now() - t0;
+  if (seconds) *seconds = cv__monotonic_seconds() - t0;
   if (rc) {
     cv_moments_free(&m);
     return cv_error_set(err, rc, rs->name, 0, "reference render failed: %s", cv_strerror(rc));

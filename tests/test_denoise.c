@@ -1,5 +1,5 @@
 /* test_denoise.c: the properties every registered denoiser must have (the
- * contract of daemon/cv_denoise.h and METHOD.md 3), checked on small
+ * contract of daemon/analysis/cv_denoise.h and METHOD.md 3), checked on small
  * synthetic images built here (no rendering), for every name in
  * cv_denoiser_names():
  *   constant     a constant colour stays constant, whatever the variance
@@ -20,6 +20,7 @@
  * unguarded albedo demodulation (0/0 on black) zero-var, finite, probe and
  * threads. */
 #include "cv_denoise.h"
+#include "cv_monotonic.h"
 #include "cv_test.h"
 
 #include <float.h>
@@ -749,17 +750,11 @@ static const check checks[] = {
 };
 enum { NUM_CHECKS = sizeof checks / sizeof checks[0] };
 
-static double now_seconds(void) {
-  struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-
 /* Runs every check on s; sets passed[k]; returns the number failed. */
 static int run_subject(const subject *s, int passed[NUM_CHECKS]) {
   current_subject = s->name;
   int failed = 0;
-  double t0 = now_seconds();
+  double t0 = cv__monotonic_seconds();
   char failed_names[256] = "";
   for (int k = 0; k < NUM_CHECKS; k++) {
     current_check = checks[k].name;
@@ -774,7 +769,7 @@ static int run_subject(const subject *s, int passed[NUM_CHECKS]) {
       snprintf(failed_names + len, sizeof failed_names - len, " %s", checks[k].name);
     }
   }
-  double t = now_seconds() - t0;
+  double t = cv__monotonic_seconds() - t0;
   if (failed)
     printf("denoiser %s: FAILED %d of %d checks:%s (%.2f s)\n", s->name, failed, NUM_CHECKS,
            failed_names, t);

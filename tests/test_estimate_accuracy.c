@@ -1,4 +1,4 @@
-/* test_estimate_accuracy.c: the error estimator (daemon/cv_estimate.h)
+/* test_estimate_accuracy.c: the error estimator (daemon/analysis/cv_estimate.h)
  * against the true error, on the 9 reference scenes (tests/reference_scenes.h).
  *
  * For every scene and each of NUM_SEEDS seeds, one sample sequence at
@@ -34,6 +34,7 @@
 #include "cv_denoise.h"
 #include "cv_estimate.h"
 #include "cv_film.h"
+#include "cv_monotonic.h"
 #include "cv_render.h"
 #include "cv_test.h"
 #include "reference_scenes.h"
@@ -65,12 +66,6 @@ enum { NUM_SPPS = sizeof spps / sizeof spps[0] };
 static const double pct[] = {0.90, 0.95, 0.99};
 static const char *const pct_names[] = {"p90", "p95", "p99"};
 enum { NUM_PCT = sizeof pct / sizeof pct[0] };
-
-static double now(void) {
-  struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
 
 /* ---- the acceptance criteria ---- */
 
@@ -234,7 +229,7 @@ static int run_scene(const cv_ref_paths *paths, const cv_ref_scene *rs, double *
     cv_scene_free(scene);
     return 0;
   }
-  double t0 = now();
+  double t0 = cv__monotonic_seconds();
   double ref_noise = reference_noise(&ref);
   printf("%-26s reference: %u spp, %s, key %s, its own relMSE %.2e\n", rs->name, ref.spp,
          cv_reference_origin_name(ref.origin), ref.key, ref_noise);
@@ -340,7 +335,7 @@ static int run_scene(const cv_ref_paths *paths, const cv_ref_scene *rs, double *
   free(scratch);
   cv_reference_free(&ref);
   cv_scene_free(scene);
-  *seconds = now() - t0;
+  *seconds = cv__monotonic_seconds() - t0;
   return 0;
 }
 
@@ -397,7 +392,7 @@ int main(int argc, char **argv) {
   for (int a = 1; a < argc; a++)
     if (!cv_ref_scene_find(argv[a])) CV_FAIL("no scene called '%s'", argv[a]);
 
-  double t0 = now(), work = 0.0;
+  double t0 = cv__monotonic_seconds(), work = 0.0;
   int ran = 0, missing = 0;
   printf(
       "estimated vs true error of the default denoiser's output, %dx%d, seeds 1-%d (column s); "
@@ -422,7 +417,7 @@ int main(int argc, char **argv) {
     work += seconds;
   }
   printf("\n%d scene(s) run, %d missing; %.1f s (%.1f s without reference I/O and rendering)\n",
-         ran, missing, now() - t0, work);
+         ran, missing, cv__monotonic_seconds() - t0, work);
   if (num_failures) {
     printf("\n%d FAILURE(S):\n", num_failures);
     for (int i = 0; i < num_failures; i++) printf("  %s\n", failures[i]);

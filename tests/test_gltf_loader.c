@@ -1,4 +1,4 @@
-/* test_gltf_loader.c: the glTF 2.0 loader (worker/scene_gltf.c and
+/* test_gltf_loader.c: the glTF 2.0 loader (worker/scene/scene_gltf.c and
  * gltf_*.c) on the hand-made files of tests/data/gltf (built by
  * make_files.py, which documents every value asserted here) and on the
  * glTF scenes of scenes/ (the project's copies), checked against their

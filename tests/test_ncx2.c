@@ -5,6 +5,7 @@
  * brute-force unbinned reference. Prints the accuracy reached per region and
  * the mixture's build and percentile times (never asserted). */
 #include "cv_mixture.h"
+#include "cv_monotonic.h"
 #include "cv_ncx2.h"
 #include "cv_test.h"
 #include "test_util.h"
@@ -22,12 +23,6 @@
 static double rel_err(double got, double want) {
   if (got == want) return 0;
   return fabs(got - want) / fabs(want);
-}
-
-static double now_seconds(void) {
-  struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
 static double lcg_uniform(unsigned long long *state) {
@@ -540,13 +535,13 @@ static void time_mixture(void) {
       s2[i] = i % 50 == 0 ? 0 : 1e-4 * exp(3 * sin(i * 1e-3) + u); /* smooth plus noise */
       lambda[i] = scenario == 0 ? block_lambda : expm1(log1p(1e4) * lcg_uniform(&rng));
     }
-    double t0 = now_seconds();
+    double t0 = cv__monotonic_seconds();
     cv_mixture *m = make_mixture(s2, lambda, N);
-    double t1 = now_seconds();
+    double t1 = cv__monotonic_seconds();
     double ps[] = {0.5, 0.9, 0.95, 0.99, 0.999};
     double sink = 0;
     for (int i = 0; i < 5; i++) sink += cv_mixture_quantile(m, ps[i]);
-    double t2 = now_seconds();
+    double t2 = cv__monotonic_seconds();
     ASSERT_TRUE(sink > 0);
     printf("timing (%s lambda): 10^6 entries -> %zu bins, build %.1f ms, %.2f ms per quantile\n",
            scenario == 0 ? "block-constant" : "per-entry random", cv_mixture_bins(m),

@@ -1,4 +1,4 @@
-/* test_obj_loader.c: the OBJ+MTL loader (worker/scene_obj.c): index forms,
+/* test_obj_loader.c: the OBJ+MTL loader (worker/scene/scene_obj.c): index forms,
  * triangulation, material mapping, generated normals, the .ecs sidecar, the
  * OBJ scenes of scenes/ (the project's copies of real scenes), and every file of
  * tests/data/obj/invalid failing with a message that names the right file and line. */

@@ -1,4 +1,4 @@
-/* test_textures.c: PNG/JPEG decoding and texture lookup (worker/texture.c).
+/* test_textures.c: PNG/JPEG decoding and texture lookup (worker/scene/texture.c).
  * Images are encoded here with libpng/libjpeg; the damaged ones are made by
  * cutting and flipping bytes, plus the committed tests/data/textures/invalid. */
 #include "cv_test.h"

@@ -12,6 +12,7 @@
 #include "cv_crc32c.h"
 #include "cv_farm.h"
 #include "cv_frame_client.h"
+#include "cv_monotonic.h"
 #include "cv_scheduler.h"
 #include "cv_test.h"
 #include "cv_wire.h"
@@ -354,12 +355,6 @@ static void on_job_failed(void *user, uint64_t job, const char *message) {
   snprintf(failed_message, sizeof failed_message, "%s", message);
 }
 
-static double seconds_now(void) {
-  struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-
 /* Asserts c gets no frame while the server runs for ms; c (which holds
  * nothing) and the good worker heartbeat every 50 ms of the clock
  * meanwhile, not every so many rounds: on a loaded machine rounds stretch,
@@ -368,8 +363,8 @@ static void nothing_sent(cv_frame_client *c, int ms) {
   static cv_wire_msg hb;
   memset(&hb, 0, sizeof hb);
   hb.type = CV_MSG_HEARTBEAT;
-  double start = seconds_now(), beat = -1.0;
-  for (double t = 0.0; t < 1e-3 * ms; t = seconds_now() - start) {
+  double start = cv__monotonic_seconds(), beat = -1.0;
+  for (double t = 0.0; t < 1e-3 * ms; t = cv__monotonic_seconds() - start) {
     if (t - beat >= 0.05) {
       send_msg(c, &hb);
       heartbeat_good_worker();
