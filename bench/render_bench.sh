@@ -195,8 +195,7 @@ echo
 echo "image agreement: mean (R+G+B)/3 on 32x32 patches, ratio +- its standard error"
 echo "(embree: the 4x-dimmed image scaled back by 4; ours (noisy.R/G/B) and cycles: the last round's images)"
 # converge's R,G,B are its denoised colour; the path tracer's own estimate,
-# which is what the others produce, is noisy.R/G/B.
-oiiotool "$out/ours.exr" --ch noisy.R,noisy.G,noisy.B --chnames R,G,B -o "$out/ours-noisy.exr" ||
-  { echo "render_bench: cannot extract noisy.R/G/B from $out/ours.exr" >&2; exit 1; }
+# which is what the others produce, is noisy.R/G/B, read straight from the
+# EXR converge wrote.
 python3 "$here/compare_images.py" --image "embree=$out/embree.ppm" --scale embree=4 \
-  --image "cycles=$out/cycles.exr" --image "ours=$out/ours-noisy.exr"
+  --image "cycles=$out/cycles.exr" --image "ours=$out/ours.exr" --channels ours=noisy.R,noisy.G,noisy.B
