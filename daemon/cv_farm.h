@@ -109,12 +109,26 @@ void cv_farm_heartbeat(cv_farm *f, uint64_t worker_id, const uint64_t *unit_ids,
 /* Hands out again the units whose lease ran out; returns how many. */
 size_t cv_farm_expire(cv_farm *f, uint64_t now_ms);
 
-/* The worker's connection is gone: its units go back to pending. A job
- * that it was the last live worker able to render fails (as in
- * cv_farm_unit_failed); the units other workers held of such jobs come back
- * in leased[0..max) for UNIT_CANCEL. Returns how many there were (possibly
- * > max). */
-size_t cv_farm_worker_lost(cv_farm *f, uint64_t worker_id, cv_unit *leased, size_t max);
+/* How many different workers may die on one job before it fails instead
+ * of being handed to the next: a scene that crashes the renderer would
+ * otherwise take down every worker of the farm in turn, and one restarted
+ * by its service manager again on the same unit. A crash the worker
+ * reports (UNIT_FAILED with CV_ECRASHED: its renderer process died) is
+ * near certain to be the scene's doing; a worker that disconnects holding
+ * units may have been stopped or lost its network, so it takes one more. */
+#define CV_FARM_CRASH_WORKERS 2
+#define CV_FARM_LOST_WORKERS 3
+
+/* The worker's connection is gone: its units go back to pending. dropped:
+ * it went without saying BYE (a crash, a kill, the network); each job it
+ * held units of then counts it, and one that reaches
+ * CV_FARM_LOST_WORKERS such workers fails ("N workers disconnected while
+ * rendering its units ..."). A job that it was the last live worker able
+ * to render fails too (as in cv_farm_unit_failed). The units other workers
+ * held of jobs that failed come back in leased[0..max) for UNIT_CANCEL.
+ * Returns how many there were (possibly > max). */
+size_t cv_farm_worker_lost(cv_farm *f, uint64_t worker_id, int dropped, cv_unit *leased,
+                           size_t max);
 
 /* A UNIT_RESULT from the worker. A result that does not match its unit's
  * tile and sample range, or whose pixels are bad, is a protocol error
@@ -136,7 +150,10 @@ int cv_farm_result(cv_farm *f, uint64_t worker_id, const cv_msg_unit_result *r, 
  * the next request) and is a strike of the worker on its job. The job
  * fails when no live worker is left that could render it (each has
  * CV_FARM_WORKER_STRIKES): a scene that does not load, a camera refused,
- * fails after that many reports from each worker. It is then taken out of
+ * fails after that many reports from each worker. A code of CV_ECRASHED
+ * (the worker's renderer died on the unit) also counts the worker among
+ * the job's crashes: at CV_FARM_CRASH_WORKERS different workers the job
+ * fails with that message. It is then taken out of
  * the scheduler like a cancelled one (no more units, late results dropped),
  * its status says failed with this message (borrowed, copied; if empty,
  * code's name), the job-failed callback is called, and the units of the

@@ -108,6 +108,11 @@ void cv_scheduler_heartbeat(cv_scheduler *s, uint64_t worker_id, const uint64_t 
  * (its worker is presumed stalled). Returns how many. */
 size_t cv_scheduler_expire(cv_scheduler *s, uint64_t now_ms);
 
+/* The jobs of the units worker_id holds, each once, into job_ids[0..max);
+ * returns how many it listed (at most max). */
+size_t cv_scheduler_held_jobs(const cv_scheduler *s, uint64_t worker_id, uint64_t *job_ids,
+                              size_t max);
+
 /* Hands back to pending every unit worker_id holds. Returns how many. */
 size_t cv_scheduler_worker_lost(cv_scheduler *s, uint64_t worker_id);
 

@@ -43,6 +43,11 @@ typedef struct job {
     uint32_t count;
   } * strikes;
   size_t num_strikes, strikes_cap;
+  /* The different workers whose renderer crashed on its units, and those
+   * that dropped their connection holding some (CV_FARM_CRASH_WORKERS,
+   * CV_FARM_LOST_WORKERS). */
+  uint64_t crashed[CV_FARM_CRASH_WORKERS], lost[CV_FARM_LOST_WORKERS];
+  uint32_t num_crashed, num_lost;
 } job;
 
 struct cv_farm {
@@ -398,18 +403,46 @@ static void fail_job(cv_farm *f, job *j, const char *message, cv_unit *leased, s
   if (f->on_job_failed) f->on_job_failed(f->on_job_failed_user, id, text);
 }
 
-size_t cv_farm_worker_lost(cv_farm *f, uint64_t worker_id, cv_unit *leased, size_t max) {
+/* Adds worker_id to set[0..*n) (of room for cap) if it is not there;
+ * returns 1 when that made the set full. */
+static int count_worker(uint64_t *set, uint32_t *n, uint32_t cap, uint64_t worker_id) {
+  for (uint32_t i = 0; i < *n; i++)
+    if (set[i] == worker_id) return 0;
+  if (*n < cap) set[(*n)++] = worker_id;
+  return *n == cap;
+}
+
+size_t cv_farm_worker_lost(cv_farm *f, uint64_t worker_id, int dropped, cv_unit *leased,
+                           size_t max) {
+  /* Which jobs it held units of, before the scheduler hands them back. A
+   * worker holds at most CV_WIRE_MAX_HEARTBEAT_UNITS units. */
+  uint64_t held[CV_WIRE_MAX_HEARTBEAT_UNITS];
+  size_t num_held =
+      dropped ? cv_scheduler_held_jobs(f->sched, worker_id, held, CV_WIRE_MAX_HEARTBEAT_UNITS) : 0;
   (void)cv_scheduler_worker_lost(f->sched, worker_id);
   size_t at = live_index(f, worker_id);
-  if (at == f->num_live) return 0;
-  f->live[at] = f->live[--f->num_live];
-  /* The last worker that could render a job may be the one gone. */
+  int was_live = at < f->num_live;
+  if (was_live) f->live[at] = f->live[--f->num_live];
   size_t told = 0, count = 0;
   for (size_t i = 0; i < f->num_jobs; i++) {
     job *j = &f->jobs[i];
-    if (!is_active(j) || j->num_strikes == 0 || has_renderer(f, j)) continue;
+    if (!is_active(j)) continue;
+    char why[sizeof j->error];
+    const char *message = NULL;
+    for (size_t k = 0; k < num_held && !message; k++)
+      if (held[k] == j->id && count_worker(j->lost, &j->num_lost, CV_FARM_LOST_WORKERS, worker_id)) {
+        snprintf(why, sizeof why,
+                 "%u workers disconnected while rendering units of this job (the last: worker "
+                 "%llu): its scene may crash the renderer",
+                 j->num_lost, (unsigned long long)worker_id);
+        message = why;
+      }
+    /* The last worker that could render a job may be the one gone. */
+    if (!message && was_live && j->num_strikes > 0 && !has_renderer(f, j))
+      message = j->last_failure;
+    if (!message) continue;
     size_t n;
-    fail_job(f, j, j->last_failure, leased + told, max - told, &n);
+    fail_job(f, j, message, leased + told, max - told, &n);
     count += n;
     told += n < max - told ? n : max - told;
   }
@@ -508,7 +541,15 @@ int cv_farm_unit_failed(cv_farm *f, uint64_t worker_id, uint64_t unit_id, int co
    * job's fate below already counts it out. */
   if (++st->count == CV_FARM_WORKER_STRIKES)
     (void)cv_scheduler_exclude(f->sched, j->id, worker_id, NULL);
-  if (!has_renderer(f, j)) fail_job(f, j, j->last_failure, leased, max, count);
+  if (code == CV_ECRASHED &&
+      count_worker(j->crashed, &j->num_crashed, CV_FARM_CRASH_WORKERS, worker_id)) {
+    char why[sizeof j->error];
+    snprintf(why, sizeof why, "the renderer crashed on units of this job on %u workers; the last: %s",
+             j->num_crashed, j->last_failure);
+    fail_job(f, j, why, leased, max, count);
+  } else if (!has_renderer(f, j)) {
+    fail_job(f, j, j->last_failure, leased, max, count);
+  }
   return CV_OK;
 }
 

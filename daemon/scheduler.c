@@ -554,6 +554,21 @@ size_t cv_scheduler_expire(cv_scheduler *s, uint64_t now_ms) {
   return count;
 }
 
+size_t cv_scheduler_held_jobs(const cv_scheduler *s, uint64_t worker_id, uint64_t *job_ids,
+                              size_t max) {
+  int found;
+  size_t wi = s && worker_id ? find_worker(s, worker_id, &found) : 0;
+  if (!s || !worker_id || !found) return 0;
+  size_t n = 0;
+  for (uint32_t k = 0; k < s->workers[wi].len && n < max; k++) {
+    uint64_t id = s->workers[wi].held[k].j->id;
+    size_t i = 0;
+    while (i < n && job_ids[i] != id) i++;
+    if (i == n) job_ids[n++] = id;
+  }
+  return n;
+}
+
 size_t cv_scheduler_worker_lost(cv_scheduler *s, uint64_t worker_id) {
   if (!s || worker_id == 0) return 0;
   size_t count = 0;

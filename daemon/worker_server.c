@@ -53,6 +53,7 @@ typedef struct conn {
   uint32_t wants; /* units asked for and not yet given */
   uint64_t last_heard_ms, opened_ms, welcomed_ms, closing_ms, shut_ms;
   int peer_closed; /* EOF or an error from it: nothing more to read or send */
+  int said_bye;    /* the worker stopped cleanly (BYE) */
   int write_shut;  /* shutdown(SHUT_WR) done, lingering for the peer's close */
   /* A scene being streamed. */
   FILE *scene;
@@ -400,6 +401,7 @@ static void handle(cv_worker_server *s, conn *c, const cv_wire_msg *m, uint64_t 
           return;
         }
         case CV_MSG_BYE:
+          c->said_bye = 1; /* a clean stop: not counted against its jobs */
           c->state = CLOSING;
           return;
         case CV_MSG_ERROR:
@@ -480,7 +482,8 @@ static void close_conn(cv_worker_server *s, size_t i) {
     worker_event(s, c, 0, now_ms());
     uint64_t gone = c->worker_id;
     c->worker_id = 0; /* not among the holders told to cancel */
-    size_t count = cv_farm_worker_lost(s->farm, gone, failed_job_units, FAILED_JOB_UNITS_MAX);
+    size_t count =
+        cv_farm_worker_lost(s->farm, gone, !c->said_bye, failed_job_units, FAILED_JOB_UNITS_MAX);
     cv__daemon_log("worker %llu (%s) disconnected", (unsigned long long)gone, c->name);
     cancel_failed_job_units(s, count);
   }

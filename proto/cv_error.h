@@ -19,6 +19,7 @@ enum {
   CV_EUNSUPPORTED = -6, /* well-formed input using something we do not handle */
   CV_ENOTFOUND = -7,    /* a named thing does not exist */
   CV_EINTERNAL = -8,    /* a library we call failed unexpectedly */
+  CV_ECRASHED = -9,     /* a process doing the work died (the renderer crashed on the input) */
 };
 
 #define CV_ERROR_MESSAGE_MAX 512

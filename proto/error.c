@@ -25,6 +25,8 @@ const char *cv_strerror(int code) {
       return "not found";
     case CV_EINTERNAL:
       return "internal error";
+    case CV_ECRASHED:
+      return "the process doing it crashed";
     default:
       return "unknown error";
   }

@@ -340,7 +340,7 @@ static void test_no_renderer_left(void) {
   ASSERT_EQ(cv_farm_next(f, 1, 0, c, 1), 1u);
   for (int i = 0; i < CV_FARM_WORKER_STRIKES; i++) fail_one(f, 1, "no GPU", &count);
   ASSERT_EQ(seen.calls, 0);
-  ASSERT_EQ(cv_farm_worker_lost(f, 2, leased, 16), 1u);
+  ASSERT_EQ(cv_farm_worker_lost(f, 2, 1, leased, 16), 1u);
   ASSERT_EQ(seen.calls, 1);
   ASSERT_TRUE(strcmp(seen.message, "no GPU") == 0);
   ASSERT_EQ(leased[0].holder, 1u);
@@ -352,7 +352,7 @@ static void test_no_renderer_left(void) {
   memset(&seen, 0, sizeof seen);
   cv_farm_on_job_failed(f, on_job_failed, &seen);
   for (int i = 0; i < CV_FARM_WORKER_STRIKES - 1; i++) fail_one(f, 1, "flaky", &count);
-  ASSERT_EQ(cv_farm_worker_lost(f, 1, leased, 16), 0u);
+  ASSERT_EQ(cv_farm_worker_lost(f, 1, 1, leased, 16), 0u);
   ASSERT_EQ(seen.calls, 0);
   finish_with(f, job, 5);
   cv_farm_free(f);
@@ -374,6 +374,83 @@ static void test_no_renderer_left(void) {
 
 /* A unit a worker cannot render goes to another worker at once and the job
  * goes on; CV_FARM_MAX_UNIT_FAILURES of them fail the job, once. */
+/* A scene that kills the renderer: a crash one worker reports hands the
+ * unit on (and counts that worker once, however often); at
+ * CV_FARM_CRASH_WORKERS different workers the job fails with the reason,
+ * the units others held coming back for UNIT_CANCEL. Workers that drop
+ * their connection holding its units fail it at CV_FARM_LOST_WORKERS;
+ * one that says BYE, or holds none of its units, does not count. */
+static void test_crashing_scene(void) {
+  uint64_t job;
+  size_t count = 0;
+  cv_unit leased[16];
+  cv_msg_unit_assign a, held;
+  cv_farm_job_status st;
+  failures_seen seen;
+  cv_farm *f = new_job(&job);
+  memset(&seen, 0, sizeof seen);
+  cv_farm_on_job_failed(f, on_job_failed, &seen);
+  for (int i = 0; i < 2; i++) {
+    ASSERT_EQ(cv_farm_next(f, 1, 0, &a, 1), 1u);
+    ASSERT_OK(cv_farm_unit_failed(f, 1, a.unit_id, CV_ECRASHED, "unit 1: the renderer died",
+                                  leased, 16, &count, NULL));
+    ASSERT_EQ(seen.calls, 0);
+    ASSERT_EQ(count, 0u);
+  }
+  ASSERT_EQ(cv_farm_next(f, 2, 0, &held, 1), 1u);
+  ASSERT_EQ(cv_farm_next(f, 3, 0, &a, 1), 1u);
+  ASSERT_OK(cv_farm_unit_failed(f, 3, a.unit_id, CV_ECRASHED,
+                                "unit 9: the renderer process died rendering it (signal 6)", leased,
+                                16, &count, NULL));
+  ASSERT_EQ(seen.calls, 1);
+  ASSERT_EQ(seen.job, job);
+  ASSERT_TRUE(strstr(seen.message, "crashed on units of this job on 2 workers") != NULL);
+  ASSERT_TRUE(strstr(seen.message, "unit 9: the renderer process died") != NULL);
+  ASSERT_EQ(count, 1u);
+  ASSERT_EQ(leased[0].holder, 2u);
+  ASSERT_EQ(leased[0].unit_id, held.unit_id);
+  ASSERT_OK(cv_farm_job_status_get(f, job, &st));
+  ASSERT_EQ(st.failed, 1);
+  ASSERT_TRUE(strcmp(st.error, seen.message) == 0);
+  cv_farm_free(f);
+
+  /* Other failures are strikes only: two workers refusing a camera leave
+   * the job to a third. */
+  f = new_job(&job);
+  memset(&seen, 0, sizeof seen);
+  cv_farm_on_job_failed(f, on_job_failed, &seen);
+  fail_one(f, 1, "camera refused", &count);
+  fail_one(f, 2, "camera refused", &count);
+  ASSERT_EQ(seen.calls, 0);
+  finish_with(f, job, 3);
+  cv_farm_free(f);
+
+  f = new_job(&job);
+  memset(&seen, 0, sizeof seen);
+  cv_farm_on_job_failed(f, on_job_failed, &seen);
+  for (uint64_t w = 1; w < CV_FARM_LOST_WORKERS; w++) {
+    ASSERT_EQ(cv_farm_next(f, w, 0, &a, 1), 1u);
+    ASSERT_EQ(cv_farm_worker_lost(f, w, 1, leased, 16), 0u);
+    ASSERT_EQ(seen.calls, 0);
+  }
+  ASSERT_EQ(cv_farm_next(f, 10, 0, &a, 1), 1u);
+  ASSERT_EQ(cv_farm_worker_lost(f, 10, 0, leased, 16), 0u); /* BYE */
+  ASSERT_OK(cv_farm_worker_joined(f, 11));
+  ASSERT_EQ(cv_farm_worker_lost(f, 11, 1, leased, 16), 0u); /* held nothing */
+  ASSERT_EQ(seen.calls, 0);
+  ASSERT_EQ(cv_farm_next(f, 12, 0, &held, 1), 1u);
+  ASSERT_EQ(cv_farm_next(f, 13, 0, &a, 1), 1u);
+  ASSERT_EQ(cv_farm_worker_lost(f, 13, 1, leased, 16), 1u);
+  ASSERT_EQ(seen.calls, 1);
+  ASSERT_TRUE(strstr(seen.message, "3 workers disconnected while rendering units of this job") !=
+              NULL);
+  ASSERT_EQ(leased[0].holder, 12u);
+  ASSERT_EQ(leased[0].unit_id, held.unit_id);
+  ASSERT_OK(cv_farm_job_status_get(f, job, &st));
+  ASSERT_EQ(st.failed, 1);
+  cv_farm_free(f);
+}
+
 static void test_unit_failures(void) {
   uint64_t job;
   cv_farm *f = new_job(&job);
@@ -528,6 +605,7 @@ int main(void) {
   test_bit_identical();
   test_refusals();
   test_unit_failures();
+  test_crashing_scene();
   test_release_frame();
   cv_scene_free(scene);
   cv_test_remove_tree(dir);

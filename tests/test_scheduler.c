@@ -149,7 +149,14 @@ static void check_leases(void) {
   ASSERT_EQ(u[0].unit_id, a); /* lowest first again */
   ASSERT_EQ(u[1].unit_id, b);
   ASSERT_EQ(cv_scheduler_next(s, 4, 2000, u + 4, 2), 2);
+  /* Which jobs a worker holds units of: each once, none for a stranger. */
+  uint64_t jobs[4];
+  ASSERT_EQ(cv_scheduler_held_jobs(s, 3, jobs, 4), 1);
+  ASSERT_EQ(jobs[0], 7);
+  ASSERT_EQ(cv_scheduler_held_jobs(s, 3, jobs, 0), 0);
+  ASSERT_EQ(cv_scheduler_held_jobs(s, 99, jobs, 4), 0);
   ASSERT_EQ(cv_scheduler_worker_lost(s, 3), 4);
+  ASSERT_EQ(cv_scheduler_held_jobs(s, 3, jobs, 4), 0);
   ASSERT_EQ(cv_scheduler_worker_lost(s, 3), 0);
   ASSERT_EQ(cv_scheduler_worker_lost(s, 99), 0);
   for (int i = 0; i < 4; i++) ASSERT_EQ(cv_scheduler_holder(s, u[i].unit_id), 0);

@@ -15,5 +15,6 @@ inflight_dep = declare_dependency(link_with: inflight_lib, include_directories: 
 worker_process_inc_dep = declare_dependency(include_directories: worker_inc)
 # The converge-worker program: connects to the coordinator, renders units.
 worker_exe = executable('converge-worker',
-  'worker_main.c', 'session.c', 'render_thread.c', 'worker_link.c', 'scene_cache.c',
+  'worker_main.c', 'session.c', 'render_thread.c', 'render_process.c', 'worker_link.c',
+  'scene_cache.c',
   dependencies: [render_dep, inflight_dep, auth_dep, jansson_dep, threads_dep], install: true)

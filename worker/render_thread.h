@@ -1,11 +1,14 @@
 /* render_thread.h: the converge-worker's render thread (internal, cv__
- * names): one thread that loads a unit's scene and renders the unit over
- * --threads, handing one job at a time between it and the main thread
- * (why a thread of its own: worker_main.c, "Threads"). */
+ * names): one thread that has a unit rendered by the renderer process
+ * (render_process.h: the scene is loaded and the unit rendered there, over
+ * --threads, so a scene that crashes the renderer costs a unit, not the
+ * worker) and waits for it, handing one job at a time between it and the
+ * main thread (why a thread of its own: worker_main.c, "Threads"). */
 #ifndef CV_RENDER_THREAD_H
 #define CV_RENDER_THREAD_H
 
 #include "cv_worker.h"
+#include "render_process.h"
 
 #include <pthread.h>
 #include <stdatomic.h>
@@ -23,17 +26,14 @@ typedef struct cv__render_thread {
   int has_job, done;
   cv_msg_unit_assign job;
   cv__unit_options options;
-  atomic_int cancel;
   /* The result. */
-  int rc; /* 0, CV_EINTERNAL if cancelled, or the failure, with message */
+  int rc; /* 0, CV_EINTERNAL if cancelled, CV_ECRASHED, or the failure, with message */
   char message[CV_WIRE_TEXT_MAX + 1];
   unsigned char *pixels; /* tile_w * tile_h * CV_WIRE_PIXEL_BYTES, malloc'd, or NULL */
   float seconds;         /* wall time of the render, the scene load left out */
   int wake_fd;           /* written once per result */
-  /* The render thread's own. */
-  const char *cache_dir;
-  int threads;
-  cv__loaded_scene loaded;
+  /* The render thread's own; its cancel flag is shared with the child. */
+  cv__render_process process;
 } cv__render_thread;
 
 /* Starts the thread with SIGINT and SIGTERM blocked in it (they are the main

@@ -2,8 +2,10 @@
  * SIGINT / SIGTERM, and the reconnecting loop (connect, handshake, session,
  * back-off, again). The other files of the program: session.c (a session's
  * units, PROTOCOL.md), inflight.c (how many units to hold), render_thread.c
- * (the render thread), worker_link.c (the connection and its frames),
- * scene_cache.c (scenes on disk and the one loaded).
+ * (the render thread), render_process.c (the renderer process it hands each
+ * unit to, so a scene that crashes the renderer costs a unit, not the
+ * worker), worker_link.c (the connection and its frames), scene_cache.c
+ * (scenes on disk and the one loaded).
  *
  * Threads: the main thread owns the socket and is its only writer, so frames
  * never interleave and need no lock; in a session (session.c) it polls the
@@ -12,10 +14,12 @@
  * spreads each over --threads with cv_render_image) because a unit can take
  * far longer than the heartbeat period: a render on the main thread would
  * starve heartbeats and let the coordinator's lease on the unit expire. The
- * render thread also loads scenes, which can take as long as rendering. The
- * two hand over one unit at a time under the render thread's mutex; signals
- * reach only the main thread. */
+ * render thread waits on the renderer process, which loads scenes (that can
+ * take as long as rendering) and renders; the main thread and the render
+ * thread hand over one unit at a time under the render thread's mutex;
+ * signals reach only the main thread. */
 #include "cv_worker.h"
+#include "render_process.h"
 #include "render_thread.h"
 #include "session.h"
 
@@ -251,7 +255,25 @@ static void sleep_ms(uint64_t ms) {
   }
 }
 
+/* `converge-worker --render-process FD CANCEL_FD THREADS CACHE_DIR`: the
+ * renderer process the render thread starts (render_process.c), not for
+ * users. */
+static int render_process_main(int argc, char **argv) {
+  prog = "converge-worker (renderer)";
+  char *end;
+  long fd = argc == 6 ? strtol(argv[2], &end, 10) : -1;
+  long cancel_fd = argc == 6 ? strtol(argv[3], &end, 10) : -1;
+  long threads = argc == 6 ? strtol(argv[4], &end, 10) : -1;
+  if (fd < 0 || cancel_fd < 0 || threads < 0 || threads > 1024) {
+    cv__log("--render-process is started by converge-worker itself");
+    return 2;
+  }
+  return cv__render_process_main((int)fd, (int)cancel_fd, argv[5], (int)threads);
+}
+
 int main(int argc, char **argv) {
+  if (argc > 1 && strcmp(argv[1], "--render-process") == 0)
+    return render_process_main(argc, argv);
   config cfg;
   int rc = parse_args(argc, argv, &cfg);
   if (rc) {

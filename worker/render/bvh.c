@@ -2,6 +2,7 @@
 #include "bvh.h"
 
 #include <embree3/rtcore.h>
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -76,8 +77,23 @@ void cv__bvh_free(cv_bvh *bvh) {
   free(bvh);
 }
 
+/* Embree's own test (RayK::valid, an assertion that aborts the process in
+ * Debian's build): every origin and direction component within
+ * CV_RAY_MAX_COORDINATE, tnear and tfar not NaN. We ask for more: a
+ * non-zero direction and 0 <= tnear <= tfar. The loaders keep scenes well
+ * inside these bounds, so this only catches what a degenerate input or a
+ * numerical accident produces, and that ray is never traced. */
+static int ray_valid(cv_vec3 org, cv_vec3 dir, float tnear, float tfar) {
+  const float m = CV_RAY_MAX_COORDINATE;
+  return fabsf(org.x) <= m && fabsf(org.y) <= m && fabsf(org.z) <= m && fabsf(dir.x) <= m &&
+         fabsf(dir.y) <= m && fabsf(dir.z) <= m && (dir.x != 0.0f || dir.y != 0.0f || dir.z != 0.0f) &&
+         tnear >= 0.0f && tfar >= tnear; /* false for NaN */
+}
+
 int cv__bvh_intersect(const cv_bvh *bvh, cv_vec3 org, cv_vec3 dir, float tnear, float tfar,
                       cv_hit *hit) {
+  hit->mesh = CV_HIT_NONE;
+  if (!ray_valid(org, dir, tnear, tfar)) return -1;
   struct RTCIntersectContext context;
   rtcInitIntersectContext(&context);
   struct RTCRayHit rh;
@@ -110,6 +126,7 @@ int cv__bvh_intersect(const cv_bvh *bvh, cv_vec3 org, cv_vec3 dir, float tnear, 
 }
 
 int cv__bvh_occluded(const cv_bvh *bvh, cv_vec3 org, cv_vec3 dir, float tnear, float tfar) {
+  if (!ray_valid(org, dir, tnear, tfar)) return -1;
   struct RTCIntersectContext context;
   rtcInitIntersectContext(&context);
   struct RTCRay ray;

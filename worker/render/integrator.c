@@ -58,7 +58,10 @@ static cv_vec3 next_event(const cv_render_context *ctx, const cv_surface *surf, 
   if (v3_is_zero(f)) return v3s(0.0f);
   cv_vec3 org = offset_origin(ctx, surf->p, b->ng, ls.wi);
   float tfar = isfinite(ls.distance) ? ls.distance - 2.0f * ctx->ray_epsilon : INFINITY;
-  if (tfar <= 0.0f || cv__bvh_occluded(ctx->scene->bvh, org, ls.wi, 0.0f, tfar)) return v3s(0.0f);
+  if (tfar <= 0.0f) return v3s(0.0f);
+  int occluded = cv__bvh_occluded(ctx->scene->bvh, org, ls.wi, 0.0f, tfar);
+  if (occluded < 0) return v3s(NAN); /* an invalid ray: the sample is rejected */
+  if (occluded) return v3s(0.0f);
   float w = (ls.is_delta || ctx->settings->strategy == CV_STRATEGY_NEE_ONLY)
                 ? 1.0f
                 : power_heuristic(ls.pdf, bsdf_pdf);
@@ -104,7 +107,12 @@ static void trace_features(const cv_render_context *ctx, uint32_t x, uint32_t y,
   float depth = 0.0f, path_length = 0.0f;
   for (int d = 1; d <= settings->max_depth; d++) {
     cv_hit hit;
-    if (!cv__bvh_intersect(scene->bvh, org, dir, 0.0f, INFINITY, &hit)) {
+    int found = cv__bvh_intersect(scene->bvh, org, dir, 0.0f, INFINITY, &hit);
+    if (found < 0) { /* an invalid ray: the sample is rejected */
+      albedo = normal = v3s(NAN);
+      break;
+    }
+    if (!found) {
       cv_vec3 le = scene->environment ? cv__environment_eval(scene->environment, dir) : v3s(0.0f);
       albedo = v3_mul(throughput, v3_min(le, v3s(1.0f)));
       normal = v3_neg(dir);
@@ -157,7 +165,15 @@ void cv__trace_sample(const cv_render_context *ctx, uint32_t x, uint32_t y, uint
 
   for (int depth = 1; depth <= settings->max_depth; depth++) {
     cv_hit hit;
-    if (!cv__bvh_intersect(scene->bvh, org, dir, 0.0f, INFINITY, &hit)) {
+    int found = cv__bvh_intersect(scene->bvh, org, dir, 0.0f, INFINITY, &hit);
+    if (found < 0) {
+      /* A ray Embree would refuse (degenerate input or a numerical
+       * accident): not traced; the non-finite value makes the moments
+       * reject the whole sample and count it (converge:rejected_samples). */
+      radiance = v3s(NAN);
+      break;
+    }
+    if (!found) {
       cv_vec3 le = scene->environment ? cv__environment_eval(scene->environment, dir) : v3s(0.0f);
       if (!v3_is_zero(le)) {
         float w = 1.0f;

@@ -129,8 +129,18 @@ static int texture_ref_valid(const cv_scene *s, const cv_texture_ref *r) {
   return r->texture == -1 || (r->texture >= 0 && (uint32_t)r->texture < s->num_textures);
 }
 
+/* Finite throughout, and placed where rays from it stay valid. Orientation
+ * is camera_valid's question. */
+static int camera_in_range(const cv_camera *c) {
+  cv_vec3 f = v3(c->forward[0], c->forward[1], c->forward[2]);
+  cv_vec3 u = v3(c->up[0], c->up[1], c->up[2]);
+  return cv__scene_point_in_range(v3(c->position[0], c->position[1], c->position[2])) &&
+         v3_is_finite(f) && v3_is_finite(u) && isfinite(c->vfov_degrees);
+}
+
 /* Loaders check their input, but the scene is the renderer's contract: check
- * again here so no loader bug can send the integrator out of bounds. */
+ * again here so no loader bug can send the integrator out of bounds, and no
+ * value a file holds can make a ray Embree refuses (it aborts). */
 static int validate(cv_scene *s, cv_error *err) {
   uint64_t triangles = 0;
   for (uint32_t i = 0; i < s->num_materials; i++) {
@@ -161,10 +171,28 @@ static int validate(cv_scene *s, cv_error *err) {
         return cv_error_set(err, CV_EPARSE, s->source, 0,
                             "mesh %u: vertex index %u out of range (%u vertices)", i,
                             mesh->indices[k], mesh->num_vertices);
-    for (uint64_t k = 0; k < (uint64_t)mesh->num_vertices * 3; k++)
-      if (!isfinite(mesh->positions[k]))
-        return cv_error_set(err, CV_EPARSE, s->source, 0, "mesh %u: vertex %llu is not finite", i,
-                            (unsigned long long)(k / 3));
+    const char *material = s->materials[mesh->material].name;
+    for (uint32_t v = 0; v < mesh->num_vertices; v++) {
+      const float *p = &mesh->positions[3 * (size_t)v];
+      if (!cv__scene_point_in_range(v3(p[0], p[1], p[2])))
+        return cv_error_set(err, CV_EPARSE, s->source, 0,
+                            "mesh %u (material '%s'): vertex %u at (%g, %g, %g) is not finite or "
+                            "beyond +-%g scene units",
+                            i, material, v, p[0], p[1], p[2], (double)CV_SCENE_MAX_COORDINATE);
+    }
+    /* A non-finite normal or texture coordinate would turn into a NaN ray
+     * direction or texel index at the first hit. */
+    for (uint64_t k = 0; mesh->normals && k < (uint64_t)mesh->num_vertices * 3; k++)
+      if (!isfinite(mesh->normals[k]))
+        return cv_error_set(err, CV_EPARSE, s->source, 0,
+                            "mesh %u (material '%s'): the normal of vertex %llu is not finite", i,
+                            material, (unsigned long long)(k / 3));
+    for (uint64_t k = 0; mesh->uvs && k < (uint64_t)mesh->num_vertices * 2; k++)
+      if (!isfinite(mesh->uvs[k]))
+        return cv_error_set(err, CV_EPARSE, s->source, 0,
+                            "mesh %u (material '%s'): the texture coordinate of vertex %llu is not "
+                            "finite",
+                            i, material, (unsigned long long)(k / 2));
     triangles += mesh->num_triangles;
   }
   if (triangles > CV_SCENE_MAX_TRIANGLES)
@@ -172,9 +200,32 @@ static int validate(cv_scene *s, cv_error *err) {
                         (unsigned long long)triangles, CV_SCENE_MAX_TRIANGLES);
   for (uint32_t i = 0; i < s->num_lights; i++) {
     const cv_punctual_light *l = &s->lights[i];
-    if (!v3_is_finite(l->position) || !v3_is_finite(l->direction) || !v3_is_finite(l->intensity))
-      return cv_error_set(err, CV_EPARSE, s->source, 0, "light %u is not finite", i);
+    if (!cv__scene_point_in_range(l->position))
+      return cv_error_set(err, CV_EPARSE, s->source, 0,
+                          "light %u at (%g, %g, %g) is not finite or beyond +-%g scene units", i,
+                          (double)l->position.x, (double)l->position.y, (double)l->position.z,
+                          (double)CV_SCENE_MAX_COORDINATE);
+    if (!v3_is_finite(l->intensity) || l->intensity.x < 0 || l->intensity.y < 0 ||
+        l->intensity.z < 0)
+      return cv_error_set(err, CV_EPARSE, s->source, 0,
+                          "light %u has a non-finite or negative intensity", i);
+    /* Spot and directional lights shine along direction: it must be a
+     * direction (the loaders normalise it; a zero one stays zero or NaN). */
+    if (l->type != CV_LIGHT_POINT &&
+        (!v3_is_finite(l->direction) || !(v3_length(l->direction) > 0.5f)))
+      return cv_error_set(err, CV_EPARSE, s->source, 0,
+                          "light %u has a zero or non-finite direction", i);
   }
+  for (uint32_t i = 0; i < s->num_cameras; i++)
+    if (!camera_in_range(&s->cameras[i]))
+      return cv_error_set(err, CV_EPARSE, s->source, 0,
+                          "camera %u: a non-finite value, or a position beyond +-%g scene units",
+                          i, (double)CV_SCENE_MAX_COORDINATE);
+  if (s->has_camera && !camera_in_range(&s->camera))
+    return cv_error_set(err, CV_EPARSE, s->source, 0,
+                        "the scene's camera has a non-finite value, or a position beyond +-%g "
+                        "scene units",
+                        (double)CV_SCENE_MAX_COORDINATE);
   if (triangles == 0)
     return cv_error_set(err, CV_EPARSE, s->source, 0, "the scene has no triangles");
   return CV_OK;
@@ -217,7 +268,7 @@ static int camera_valid(const cv_camera *c) {
   cv_vec3 f = v3(c->forward[0], c->forward[1], c->forward[2]);
   cv_vec3 u = v3(c->up[0], c->up[1], c->up[2]);
   cv_vec3 p = v3(c->position[0], c->position[1], c->position[2]);
-  return v3_is_finite(p) && v3_is_finite(f) && v3_is_finite(u) && v3_length(f) > 0.0f &&
+  return cv__scene_point_in_range(p) && v3_is_finite(f) && v3_is_finite(u) && v3_length(f) > 0.0f &&
          v3_length(v3_cross(v3_normalize(f), v3_normalize(u))) > 1e-4f && c->vfov_degrees > 0.0f &&
          c->vfov_degrees < 180.0f;
 }
@@ -366,7 +417,9 @@ int cv_scene_set_camera(cv_scene *s, const cv_camera *camera, cv_error *err) {
   if (!camera_valid(camera))
     return cv_error_set(err, CV_EINVAL, NULL, 0,
                         "degenerate camera (zero or non-finite forward, up parallel to forward, "
-                        "or field of view outside (0, 180) degrees)");
+                        "a position beyond +-%g scene units, or field of view outside (0, 180) "
+                        "degrees)",
+                        (double)CV_SCENE_MAX_COORDINATE);
   s->camera = *camera;
   s->has_camera = 1;
   return CV_OK;

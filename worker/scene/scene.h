@@ -19,6 +19,7 @@
 #include "cv_scene.h"
 #include "vecmath.h"
 
+#include <math.h>
 #include <stdint.h>
 #include <stdio.h>
 
@@ -31,6 +32,19 @@
 #define CV_SCENE_MAX_LIGHTS 65536u
 #define CV_TEXTURE_MAX_SIDE 16384
 #define CV_SCENE_MAX_FILE_BYTES (4ull * 1024u * 1024u * 1024u)
+/* The largest coordinate (in scene units, after every transform) of a
+ * vertex, a light or a camera. Embree aborts on a ray whose origin has a
+ * component beyond 1.8e18; hit points, light distances and the default
+ * camera's distance stay far below that, and squares of lengths (1e24)
+ * far below float's range, for anything within 1e12 (a million km in
+ * millimetres). */
+#define CV_SCENE_MAX_COORDINATE 1e12f
+
+/* 1 if every component of p is within +-CV_SCENE_MAX_COORDINATE (0 for NaN). */
+static inline int cv__scene_point_in_range(cv_vec3 p) {
+  return fabsf(p.x) <= CV_SCENE_MAX_COORDINATE && fabsf(p.y) <= CV_SCENE_MAX_COORDINATE &&
+         fabsf(p.z) <= CV_SCENE_MAX_COORDINATE;
+}
 
 /* 8-bit RGBA texels, row 0 at the top. srgb: decode RGB through the sRGB
  * curve at lookup (base colour, emission); linear otherwise (normal,

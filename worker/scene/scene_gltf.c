@@ -386,9 +386,12 @@ static int add_primitive(cv__gltf *g, json_t *prim, const char *what, const mat4
       goto fail;
     }
     cv_vec3 w = xform_point(world, q[0], q[1], q[2]);
-    if (!v3_is_finite(w)) {
-      rc = cv__gltf_fail(g, CV_EPARSE, "%s: POSITION %u is not finite after the node transform",
-                         what, v);
+    if (!cv__scene_point_in_range(w)) {
+      rc = cv__gltf_fail(g, CV_EPARSE,
+                         "%s: POSITION %u is at (%g, %g, %g) after the node transform: not finite "
+                         "or beyond +-%g scene units",
+                         what, v, (double)w.x, (double)w.y, (double)w.z,
+                         (double)CV_SCENE_MAX_COORDINATE);
       goto fail;
     }
     q[0] = w.x, q[1] = w.y, q[2] = w.z;
@@ -497,6 +500,14 @@ static int add_light(cv__gltf *g, int64_t index, const mat4 *world) {
                    (float)(color[2] * intensity));
   l.position = xform_point(world, 0, 0, 0);
   l.direction = xform_unit_dir(world, 0, 0, -1); /* lights shine down local -Z */
+  if (!v3_is_finite(l.intensity))
+    return cv__gltf_fail(g, CV_EPARSE, "%s: colour x intensity overflows a float", what);
+  if (!cv__scene_point_in_range(l.position))
+    return cv__gltf_fail(g, CV_EPARSE,
+                         "%s: its node places it at (%g, %g, %g): not finite or beyond +-%g scene "
+                         "units",
+                         what, (double)l.position.x, (double)l.position.y, (double)l.position.z,
+                         (double)CV_SCENE_MAX_COORDINATE);
   if (!strcmp(type, "point")) {
     l.type = CV_LIGHT_POINT;
   } else if (!strcmp(type, "directional")) {
@@ -551,7 +562,13 @@ static int add_camera(cv__gltf *g, int64_t index, const mat4 *world) {
     return cv__gltf_fail(g, CV_EPARSE, "%s.perspective.yfov %g is not in (0, pi)", what, yfov);
   cv_vec3 pos = xform_point(world, 0, 0, 0), fwd = xform_unit_dir(world, 0, 0, -1),
           up = xform_unit_dir(world, 0, 1, 0);
-  if (v3_is_zero(fwd) || v3_is_zero(up) || !v3_is_finite(pos)) {
+  if (!cv__scene_point_in_range(pos))
+    return cv__gltf_fail(g, CV_EPARSE,
+                         "%s: its node places it at (%g, %g, %g): not finite or beyond +-%g scene "
+                         "units",
+                         what, (double)pos.x, (double)pos.y, (double)pos.z,
+                         (double)CV_SCENE_MAX_COORDINATE);
+  if (v3_is_zero(fwd) || v3_is_zero(up)) {
     cv__gltf_warn(g, 0, "%s: singular node transform, camera skipped", what);
     return CV_OK;
   }
