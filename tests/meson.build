@@ -52,6 +52,7 @@ c_tests += [['test_inflight', 'unit', [inflight_dep], 30]]
 # --- renderer core (worker/render/: integrator, BSDF, lights; worker/scene/: environment) ---
 c_tests += [['test_bsdf', 'unit', [], 60]]
 c_tests += [['test_determinism', 'unit', [], 60]]
+c_tests += [['test_rays', 'unit', [], 60]]
 c_tests += [['test_furnace', 'accuracy', [], 120]]
 c_tests += [['test_analytic', 'accuracy', [], 120]]
 c_tests += [['test_strategies', 'accuracy', [], 240]]
@@ -112,6 +113,8 @@ sh_tests += [['test_cli_denoise', 'integration', 120]]
 # --- the farm: converged and converge-worker processes on loopback ---
 sh_tests += [['test_farm', 'integration', 600]]
 sh_tests += [['test_http', 'integration', 300]]
+# --- hostile scenes and a crashing renderer (tests/data/hostile) ---
+sh_tests += [['test_hostile', 'integration', 600]]
 # (shell tests go here)
 
 foreach t : sh_tests

@@ -8,6 +8,7 @@ set -euo pipefail
 build=${CV_BUILD_DIR:-$(cd "$(dirname "$0")/../build" && pwd)}
 # The project's own scenes (tests/meson.build sets CV_SCENES to them).
 scenes=${CV_SCENES:-$(cd "$(dirname "$0")/../scenes" && pwd)}
+data=${CV_TEST_DATA:-$(cd "$(dirname "$0")/data" && pwd)}
 work=$(mktemp -d)
 pids=()
 cleanup() {
@@ -258,6 +259,13 @@ request POST /api/scenes 400 -H "Authorization: Bearer $token" -H 'Content-Type:
 head -c 3000 /dev/urandom >"$work/broken.glb"
 request POST /api/scenes 400 -H "Authorization: Bearer $token" -H 'Content-Type: model/gltf-binary' \
   --data-binary @"$work/broken.glb" >/dev/null
+# A scene that loads but whose geometry would abort the renderer (a vertex
+# at 2e18; tests/data/hostile): refused at the upload, naming the vertex.
+hostile=$data/hostile/vertex-2e18.glb
+[ -f "$hostile" ] || fail "test file not found: $hostile"
+request POST /api/scenes 400 -H "Authorization: Bearer $token" -H 'Content-Type: model/gltf-binary' \
+  --data-binary @"$hostile" | grep -q 'POSITION 2 is at .*beyond' ||
+  fail "a scene with a vertex at 2e18 was not refused with the vertex named"
 [ "$(ls "$work/state2/scenes" | grep -c '^[0-9a-f]\{64\}$')" = 2 ] || fail "a refused upload was stored"
 ls -a "$work/state2/scenes" | grep -q '^\.upload' && fail "an upload left a temporary folder"
 for s in "$hash" "$obj_hash"; do
