@@ -430,7 +430,8 @@ size_t cv_farm_worker_lost(cv_farm *f, uint64_t worker_id, int dropped, cv_unit 
     char why[sizeof j->error];
     const char *message = NULL;
     for (size_t k = 0; k < num_held && !message; k++)
-      if (held[k] == j->id && count_worker(j->lost, &j->num_lost, CV_FARM_LOST_WORKERS, worker_id)) {
+      if (held[k] == j->id &&
+          count_worker(j->lost, &j->num_lost, CV_FARM_LOST_WORKERS, worker_id)) {
         snprintf(why, sizeof why,
                  "%u workers disconnected while rendering units of this job (the last: worker "
                  "%llu): its scene may crash the renderer",
@@ -544,7 +545,8 @@ int cv_farm_unit_failed(cv_farm *f, uint64_t worker_id, uint64_t unit_id, int co
   if (code == CV_ECRASHED &&
       count_worker(j->crashed, &j->num_crashed, CV_FARM_CRASH_WORKERS, worker_id)) {
     char why[sizeof j->error];
-    snprintf(why, sizeof why, "the renderer crashed on units of this job on %u workers; the last: %s",
+    snprintf(why, sizeof why,
+             "the renderer crashed on units of this job on %u workers; the last: %.180s",
              j->num_crashed, j->last_failure);
     fail_job(f, j, why, leased, max, count);
   } else if (!has_renderer(f, j)) {
