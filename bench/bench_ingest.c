@@ -183,7 +183,7 @@ static int run(int workers) {
   cv_store *store;
   cv_jobs *jobs;
   if (cv_store_open(db, &store, &err)) return 1;
-  cv_jobs_config jcfg = {dir, farm, store, NULL, 1};
+  cv_jobs_config jcfg = {.state_dir = dir, .farm = farm, .store = store, .analysis_threads = 1};
   if (cv_jobs_new(&jcfg, &jobs, &err)) return 1;
   const char *text =
       "{\"scene\":\"cornell-box\",\"spp\":64,\"pass_spp\":64,\"width\":1920,"
@@ -206,7 +206,13 @@ static int run(int workers) {
   port = cv_worker_server_port(server);
   cv_auth_key token = secret;
   cv_http_api *api;
-  cv_http_api_config hcfg = {"127.0.0.1:0", jobs, farm, server, store, &token, dir, 0};
+  cv_http_api_config hcfg = {.listen = "127.0.0.1:0",
+                             .jobs = jobs,
+                             .farm = farm,
+                             .workers = server,
+                             .store = store,
+                             .token = &token,
+                             .state_dir = dir}; /* the default limits */
   if (cv_http_api_new(&hcfg, &api, &err)) {
     fprintf(stderr, "%s\n", err.message);
     return 1;

@@ -6,6 +6,7 @@
  *
  *   converged --state DIR [--http HOST:PORT] [--workers-listen HOST:PORT] [--config FILE]
  *             [--secret-file F] [--token-file F] [--heartbeat-ms N] [--lease-ms N]
+ *             [--max-workers N] [--max-http-connections N] [...: usage() lists them]
  *             [--run-job SCENE (--spp N | --goal G) -o OUT.exr [job settings]]
  *
  * `--run-job` is the batch form the farm tests drive: one job from the
@@ -27,6 +28,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/resource.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -45,6 +47,9 @@ static void usage(FILE *to) {
           "                 [--config FILE] [--secret-file FILE] [--token-file FILE]\n"
           "                 [--heartbeat-ms N] [--lease-ms N] [--max-workers N]\n"
           "                 [--max-upload-bytes N] [--denoiser NAME] [--analysis-threads N]\n"
+          "                 [--max-http-connections N] [--max-http-connections-per-ip N]\n"
+          "                 [--http-header-timeout-ms N] [--max-job-pixels N]\n"
+          "                 [--max-queued-jobs N]\n"
           "       converged --state DIR --run-job SCENE (--spp N | --goal GOAL) -o OUT.exr\n"
           "                 [--width W] [--height H] [--seed S] [--max-depth D] [--tile T]\n"
           "                 [--unit-spp U] [--pass-spp P] [--max-seconds S] [--http HOST:PORT]\n"
@@ -100,6 +105,11 @@ enum {
   O_MAX_UPLOAD,
   O_DENOISER,
   O_ANALYSIS_THREADS,
+  O_MAX_HTTP,
+  O_MAX_HTTP_PER_IP,
+  O_HEADER_TIMEOUT,
+  O_MAX_PIXELS,
+  O_MAX_QUEUED,
 };
 
 typedef struct run_job {
@@ -178,6 +188,11 @@ static int parse_args(int argc, char **argv, cv_daemon_config *cfg, run_job *run
       {"max-upload-bytes", required_argument, 0, O_MAX_UPLOAD},
       {"denoiser", required_argument, 0, O_DENOISER},
       {"analysis-threads", required_argument, 0, O_ANALYSIS_THREADS},
+      {"max-http-connections", required_argument, 0, O_MAX_HTTP},
+      {"max-http-connections-per-ip", required_argument, 0, O_MAX_HTTP_PER_IP},
+      {"http-header-timeout-ms", required_argument, 0, O_HEADER_TIMEOUT},
+      {"max-job-pixels", required_argument, 0, O_MAX_PIXELS},
+      {"max-queued-jobs", required_argument, 0, O_MAX_QUEUED},
       {"help", no_argument, 0, 'h'},
       {0, 0, 0, 0},
   };
@@ -215,6 +230,11 @@ static int parse_args(int argc, char **argv, cv_daemon_config *cfg, run_job *run
         {O_MAX_WORKERS, "--max-workers", 1, 65536},
         {O_MAX_UPLOAD, "--max-upload-bytes", 1024, 1ll << 31},
         {O_ANALYSIS_THREADS, "--analysis-threads", 0, 1024},
+        {O_MAX_HTTP, "--max-http-connections", 1, 65536},
+        {O_MAX_HTTP_PER_IP, "--max-http-connections-per-ip", 1, 65536},
+        {O_HEADER_TIMEOUT, "--http-header-timeout-ms", 100, 600000},
+        {O_MAX_PIXELS, "--max-job-pixels", 1, 16384ll * 16384},
+        {O_MAX_QUEUED, "--max-queued-jobs", 1, 65536},
     };
     for (size_t i = 0; i < sizeof ranges / sizeof ranges[0]; i++)
       if (ranges[i].id == ch &&
@@ -258,6 +278,21 @@ static int parse_args(int argc, char **argv, cv_daemon_config *cfg, run_job *run
         break;
       case O_ANALYSIS_THREADS:
         cfg->analysis_threads = (int)v;
+        break;
+      case O_MAX_HTTP:
+        cfg->max_http_connections = (uint32_t)v;
+        break;
+      case O_MAX_HTTP_PER_IP:
+        cfg->max_http_connections_per_ip = (uint32_t)v;
+        break;
+      case O_HEADER_TIMEOUT:
+        cfg->http_header_timeout_ms = (uint32_t)v;
+        break;
+      case O_MAX_PIXELS:
+        cfg->max_job_pixels = (uint64_t)v;
+        break;
+      case O_MAX_QUEUED:
+        cfg->max_queued_jobs = (uint32_t)v;
         break;
       case O_RUN:
         run->scene = optarg;
@@ -337,6 +372,33 @@ static void report_slow_round(double workers_s, double http_s, double jobs_s) {
 
 static int make_dir(const char *path) { return mkdir(path, 0700) == 0 || errno == EEXIST ? 0 : -1; }
 
+/* Every connection the limits allow must get a descriptor, or a flood of
+ * them would leave none for the store, checkpoints and results (a job
+ * failing to write its result) or for the workers. The soft limit is
+ * raised to what the limits need (its default of 1024 is for select(),
+ * which the daemon does not use); a hard limit below it is a setting the
+ * daemon cannot keep, so it refuses to start, saying which. */
+static int fit_fd_limit(const cv_daemon_config *cfg, cv_error *err) {
+  uint64_t need = cv_daemon_config_fds_needed(cfg);
+  struct rlimit rl;
+  if (getrlimit(RLIMIT_NOFILE, &rl) != 0)
+    return cv_error_set(err, CV_EINTERNAL, NULL, 0, "getrlimit: %s", strerror(errno));
+  if (rl.rlim_cur == RLIM_INFINITY || rl.rlim_cur >= need) return CV_OK;
+  if (rl.rlim_max != RLIM_INFINITY && rl.rlim_max < need)
+    return cv_error_set(
+        err, CV_EINVAL, NULL, 0,
+        "the connection limits need %llu file descriptors (2 x max_http_connections %u + "
+        "max_workers %u + %d), but this process may open at most %llu (RLIMIT_NOFILE): lower "
+        "max_http_connections or max_workers, or raise the limit (ulimit -Hn, LimitNOFILE=)",
+        (unsigned long long)need, cfg->http[0] ? cfg->max_http_connections : 0, cfg->max_workers,
+        CV_CONFIG_SPARE_FDS, (unsigned long long)rl.rlim_max);
+  rl.rlim_cur = (rlim_t)need;
+  if (setrlimit(RLIMIT_NOFILE, &rl) != 0)
+    return cv_error_set(err, CV_EINTERNAL, NULL, 0, "cannot raise RLIMIT_NOFILE to %llu: %s",
+                        (unsigned long long)need, strerror(errno));
+  return CV_OK;
+}
+
 int main(int argc, char **argv) {
   cv_daemon_config cfg;
   cv_daemon_config_default(&cfg);
@@ -356,7 +418,7 @@ int main(int argc, char **argv) {
   if (run.scene && !http_set) cfg.http[0] = '\0';
   cv_error err = {0};
   char buf[CV_ERROR_MESSAGE_MAX + 300];
-  if (cv_daemon_config_check(&cfg, &err)) {
+  if (cv_daemon_config_check(&cfg, &err) || fit_fd_limit(&cfg, &err)) {
     fprintf(stderr, "converged: %s\n", cv_error_format(&err, buf, sizeof buf));
     return 2;
   }
@@ -403,8 +465,14 @@ int main(int argc, char **argv) {
     goto fail;
   if (created) fprintf(stderr, "converged: created the API token %s\n", token_path);
   if (cv_store_open(db_path, &store, &err) || cv_farm_new(cfg.lease_ms, &farm, &err)) goto fail;
-  cv_jobs_config jcfg = {cfg.state, farm, store, cfg.denoiser[0] ? cfg.denoiser : NULL,
-                         cfg.analysis_threads};
+  cv_jobs_config jcfg = {
+      .state_dir = cfg.state,
+      .farm = farm,
+      .store = store,
+      .denoiser = cfg.denoiser[0] ? cfg.denoiser : NULL,
+      .analysis_threads = cfg.analysis_threads,
+      .max_job_pixels = cfg.max_job_pixels,
+  };
   if (cv_jobs_new(&jcfg, &jobs, &err)) goto fail;
   size_t resumed = 0;
   if (cv_jobs_resume(jobs, &resumed, &err)) goto fail;
@@ -423,8 +491,20 @@ int main(int argc, char **argv) {
   fprintf(stderr, "converged: listening for workers on %s (port %u)\n", cfg.workers_listen,
           cv_worker_server_port(server));
   if (cfg.http[0]) {
-    cv_http_api_config hcfg = {cfg.http, jobs,   farm,      server,
-                               store,    &token, cfg.state, cfg.max_upload_bytes};
+    cv_http_api_config hcfg = {
+        .listen = cfg.http,
+        .jobs = jobs,
+        .farm = farm,
+        .workers = server,
+        .store = store,
+        .token = &token,
+        .state_dir = cfg.state,
+        .max_upload_bytes = cfg.max_upload_bytes,
+        .max_connections = cfg.max_http_connections,
+        .max_connections_per_ip = cfg.max_http_connections_per_ip,
+        .header_timeout_ms = cfg.http_header_timeout_ms,
+        .max_queued_jobs = cfg.max_queued_jobs,
+    };
     if (cv_http_api_new(&hcfg, &api, &err)) goto fail;
     fprintf(stderr, "converged: serving HTTP on %s (http port %u)\n", cfg.http,
             cv_http_api_port(api));

@@ -4,8 +4,10 @@
  * Prometheus metrics. Served from the daemon's own loop (no thread of its own: the
  * farm and the worker server are not shared across threads), so a request
  * waits at most one loop round. Writes need `Authorization: Bearer TOKEN`.
- * Errors are JSON `{"error": "..."}` with the right 4xx. HTTP_API.md lists
- * the endpoints. */
+ * Errors are JSON `{"error": "..."}` with the right 4xx. Connections are
+ * limited per client address and in all, and one whose request headers are
+ * not in by the header deadline is closed, so clients that connect and stall
+ * cannot lock the others out. HTTP_API.md lists the endpoints. */
 #ifndef CV_HTTP_API_H
 #define CV_HTTP_API_H
 
@@ -21,6 +23,16 @@
 typedef struct cv_http_api cv_http_api;
 
 #define CV_HTTP_DEFAULT_MAX_UPLOAD (512ull << 20)
+/* Connections at once, from all clients and from one address: one client
+ * cannot take more than its share, and the daemon's file descriptors stay
+ * well inside its limit (CONFIG.md). */
+#define CV_HTTP_DEFAULT_MAX_CONNECTIONS 1024u
+#define CV_HTTP_DEFAULT_MAX_CONNECTIONS_PER_IP 32u
+/* A request's headers must be in within this of the connection's start
+ * (or of the previous request's end on a kept-alive one). */
+#define CV_HTTP_DEFAULT_HEADER_TIMEOUT_MS 5000u
+/* Unfinished (queued, running, analysing) jobs of the API token. */
+#define CV_HTTP_DEFAULT_MAX_QUEUED_JOBS 64u
 
 /* Everything borrowed must outlive the API. */
 typedef struct cv_http_api_config {
@@ -32,6 +44,10 @@ typedef struct cv_http_api_config {
   const cv_auth_key *token;
   const char *state_dir;     /* uploaded scenes go to STATE/scenes/ */
   uint64_t max_upload_bytes; /* a scene upload; 0: CV_HTTP_DEFAULT_MAX_UPLOAD */
+  /* 0 for each: its CV_HTTP_DEFAULT_... */
+  uint32_t max_connections, max_connections_per_ip;
+  uint32_t header_timeout_ms;
+  uint32_t max_queued_jobs;
 } cv_http_api_config;
 
 /* Listens. *out is new (cv_http_api_free). Returns 0, CV_EINVAL or CV_EIO

@@ -26,11 +26,12 @@
 typedef struct cv_jobs cv_jobs;
 
 typedef struct cv_jobs_config {
-  const char *state_dir; /* outputs under STATE/jobs/, built-in scene files under STATE/scenes/ */
-  cv_farm *farm;         /* borrowed */
-  cv_store *store;       /* borrowed */
-  const char *denoiser;  /* NULL: the default */
-  int analysis_threads;  /* 0: all cores */
+  const char *state_dir;   /* outputs under STATE/jobs/, built-in scene files under STATE/scenes/ */
+  cv_farm *farm;           /* borrowed */
+  cv_store *store;         /* borrowed */
+  const char *denoiser;    /* NULL: the default */
+  int analysis_threads;    /* 0: all cores */
+  uint64_t max_job_pixels; /* width x height of a submitted job; 0: no limit */
 } cv_jobs_config;
 
 /* *out is new (cv_jobs_free); takes the farm's pass and unit callbacks. */
@@ -41,8 +42,10 @@ void cv_jobs_free(cv_jobs *jobs);
 
 /* Resolves spec->scene (a built-in name, or the hex hash of a scene the
  * farm has), stores the job (whole or not at all) and starts it; *id is
- * its id, never reused. CV_ENOTFOUND for an unknown scene, CV_EINVAL for
- * a job the farm refuses, CV_EIO for the store, each with err. */
+ * its id, never reused. CV_ELIMIT for a job over max_job_pixels (checked
+ * first: nothing is allocated or stored for it), CV_ENOTFOUND for an
+ * unknown scene, CV_EINVAL for a job the farm refuses, CV_EIO for the
+ * store, each with err. */
 int cv_jobs_submit(cv_jobs *jobs, const cv_job_spec *spec, uint64_t *id, cv_error *err);
 
 /* At start: the store's scenes back into the farm, its finished jobs back

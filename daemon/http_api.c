@@ -2,11 +2,15 @@
  * libmicrohttpd runs without threads of its own and is driven by
  * cv_http_api_run from the daemon's loop; every handler builds its whole
  * response from the jobs', farm's and worker server's state at that
- * moment. */
+ * moment. MHD limits the connections (in all and per address); the header
+ * deadline is kept here (header_wait), since MHD's own timeout is one of
+ * inactivity, which a client sending a byte now and then never meets. */
 #include "cv_http_api.h"
 
 #include "cv_image.h"
+#include "cv_monotonic.h"
 #include "cv_scene_upload.h"
+#include "daemon_log.h"
 #include "upload_queue.h"
 
 #include <arpa/inet.h>
@@ -15,8 +19,10 @@
 #include <sys/stat.h>
 #include <unistd.h>
 #include <jansson.h>
+#include <stdarg.h>
 #include <microhttpd.h>
 #include <netinet/in.h>
+#include <sys/socket.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -24,6 +30,24 @@
 
 #define MAX_LIST 4096
 #define MAX_BODY 65536 /* bytes of a request body other than a scene upload */
+/* Seconds a connection may idle inside a request (a slow upload, a client
+ * reading a large result): MHD's inactivity timeout. */
+#define IDLE_TIMEOUT_S 30u
+/* libmicrohttpd's messages logged a minute at most: it has one for every
+ * connection refused at a limit and every one closed at the deadline, and
+ * a flood of connections must not become a flood of log lines. */
+#define LOG_BURST 20
+#define LOG_WINDOW_S 60.0
+
+/* A connection's socket context (MHD_OPTION_NOTIFY_CONNECTION): linked in
+ * the API's list while it waits for a request's headers, so the deadline
+ * can be enforced whatever the client sends meanwhile. */
+typedef struct header_wait {
+  struct header_wait *prev, *next;
+  int fd;
+  int linked;
+  double deadline; /* monotonic seconds */
+} header_wait;
 
 struct cv_http_api {
   struct MHD_Daemon *d;
@@ -31,8 +55,114 @@ struct cv_http_api {
   uint16_t port;
   uint64_t requests;
   cv__upload_queue *uploads;
+  /* Connections waiting for headers, oldest deadline first: every deadline
+   * is its wait's start plus the same timeout, so appending keeps the
+   * order and the sweep stops at the first that is not due. */
+  header_wait *waits_head, *waits_tail;
+  uint64_t header_timeouts; /* connections closed at the deadline */
+  double log_window_end;    /* monotonic: LOG_WINDOW_S after its first message */
+  unsigned log_lines;       /* MHD's messages in the window */
+  unsigned long long log_left_out;
   char scenes_dir[4200];
 };
+
+/* MHD_OPTION_EXTERNAL_LOGGER: LOG_BURST lines a window, and how many were
+ * left out with the first line of the next. */
+static void mhd_log(void *cls, const char *fmt, va_list ap) {
+  cv_http_api *a = cls;
+  double now = cv__monotonic_seconds();
+  if (now >= a->log_window_end) {
+    if (a->log_left_out)
+      cv__daemon_log("http: %llu more libmicrohttpd messages left out (at most %d a minute)",
+                     a->log_left_out, LOG_BURST);
+    a->log_window_end = now + LOG_WINDOW_S;
+    a->log_lines = 0;
+    a->log_left_out = 0;
+  }
+  if (a->log_lines >= LOG_BURST) {
+    a->log_left_out++;
+    return;
+  }
+  a->log_lines++;
+  char line[512];
+  vsnprintf(line, sizeof line, fmt, ap);
+  line[strcspn(line, "\n")] = '\0';
+  cv__daemon_log("http: %s", line);
+}
+
+/* ---- the header deadline ---- */
+
+static void wait_unlink(cv_http_api *a, header_wait *w) {
+  if (!w->linked) return;
+  if (w->prev)
+    w->prev->next = w->next;
+  else
+    a->waits_head = w->next;
+  if (w->next)
+    w->next->prev = w->prev;
+  else
+    a->waits_tail = w->prev;
+  w->prev = w->next = NULL;
+  w->linked = 0;
+}
+
+static void wait_start(cv_http_api *a, header_wait *w) {
+  wait_unlink(a, w);
+  w->deadline = cv__monotonic_seconds() + a->cfg.header_timeout_ms / 1000.0;
+  w->prev = a->waits_tail;
+  if (a->waits_tail)
+    a->waits_tail->next = w;
+  else
+    a->waits_head = w;
+  a->waits_tail = w;
+  w->linked = 1;
+}
+
+static header_wait *wait_of(struct MHD_Connection *c) {
+  const union MHD_ConnectionInfo *info =
+      MHD_get_connection_info(c, MHD_CONNECTION_INFO_SOCKET_CONTEXT);
+  return info ? info->socket_context : NULL;
+}
+
+/* MHD_OPTION_NOTIFY_CONNECTION: a connection starts waiting for its first
+ * request's headers when it opens, and stops being tracked when it closes. */
+static void notify_connection(void *cls, struct MHD_Connection *c, void **socket_context,
+                              enum MHD_ConnectionNotificationCode toe) {
+  cv_http_api *a = cls;
+  header_wait *w = *socket_context;
+  if (toe == MHD_CONNECTION_NOTIFY_CLOSED) {
+    if (w) wait_unlink(a, w);
+    free(w);
+    *socket_context = NULL;
+    return;
+  }
+  const union MHD_ConnectionInfo *info =
+      MHD_get_connection_info(c, MHD_CONNECTION_INFO_CONNECTION_FD);
+  w = calloc(1, sizeof *w);
+  if (!w || !info) {
+    /* Untracked, it would escape the deadline: refuse it instead. */
+    if (info) shutdown(info->connect_fd, SHUT_RDWR);
+    free(w);
+    return;
+  }
+  w->fd = info->connect_fd;
+  *socket_context = w;
+  wait_start(a, w);
+}
+
+/* Connections whose deadline has passed are shut down; MHD then reads the
+ * end of the stream and closes them in its next run (notify_connection
+ * frees their wait). Shut down, not closed: the descriptor stays MHD's
+ * until then. */
+static void close_overdue(cv_http_api *a) {
+  double now = cv__monotonic_seconds();
+  while (a->waits_head && a->waits_head->deadline <= now) {
+    header_wait *w = a->waits_head;
+    wait_unlink(a, w);
+    shutdown(w->fd, SHUT_RDWR);
+    a->header_timeouts++;
+  }
+}
 
 /* ---- responses ---- */
 
@@ -82,11 +212,14 @@ typedef struct request {
   cv__upload_task *task; /* a scene upload being checked (its connection suspended) */
 } request;
 
+/* MHD_OPTION_NOTIFY_COMPLETED: a kept-alive connection now waits for its
+ * next request's headers, with a deadline of its own (a connection that is
+ * closing is unlinked again in notify_connection). */
 static void request_done(void *cls, struct MHD_Connection *c, void **state,
                          enum MHD_RequestTerminationCode why) {
-  (void)cls;
-  (void)c;
   (void)why;
+  header_wait *w = wait_of(c);
+  if (w) wait_start(cls, w);
   request *r = *state;
   if (r) {
     free(r->body);
@@ -158,11 +291,16 @@ static enum MHD_Result get_metrics(cv_http_api *a, struct MHD_Connection *c) {
                "converged_unit_failures_total %llu\n"
                "# HELP converged_http_requests_total HTTP requests served.\n"
                "# TYPE converged_http_requests_total counter\nconverged_http_requests_total "
-               "%llu\n",
+               "%llu\n"
+               "# HELP converged_http_header_timeouts_total Connections closed because a "
+               "request's headers were not in by the header deadline.\n"
+               "# TYPE converged_http_header_timeouts_total counter\n"
+               "converged_http_header_timeouts_total %llu\n",
                cv_worker_server_workers(a->cfg.workers), t.active, t.done, t.cancelled, t.failed,
                (unsigned long long)t.passes_analysed, (unsigned long long)merged,
                (unsigned long long)duplicates, (unsigned long long)reassigned,
-               (unsigned long long)failures, (unsigned long long)a->requests) < 0)
+               (unsigned long long)failures, (unsigned long long)a->requests,
+               (unsigned long long)a->header_timeouts) < 0)
     return MHD_NO;
   return send_text(c, MHD_HTTP_OK, "text/plain; version=0.0.4", body);
 }
@@ -183,14 +321,34 @@ static unsigned status_of(int rc) {
   }
 }
 
-/* POST /api/jobs: every field checked (cv_job_spec_parse) before anything
- * is stored. */
+/* 1 when the API token has max_queued_jobs unfinished jobs, with a message
+ * naming the limit: a client cannot fill the daemon with jobs, each of
+ * which holds its frame until it ends. There is one API token, so its jobs
+ * are all the daemon's jobs. */
+static int queue_full(const cv_http_api *a, char *msg, size_t size) {
+  cv_jobs_totals t;
+  cv_jobs_get_totals(a->cfg.jobs, &t);
+  if (t.active < a->cfg.max_queued_jobs) return 0;
+  snprintf(msg, size,
+           "the API token has %zu unfinished jobs; the limit of queued jobs per token "
+           "(max_queued_jobs) is %u: wait for one to finish or cancel one",
+           t.active, (unsigned)a->cfg.max_queued_jobs);
+  return 1;
+}
+
+/* POST /api/jobs: every field checked (cv_job_spec_parse) and the job
+ * within the daemon's limits before anything is stored: 429 over the
+ * queue, 422 for a well-formed job over a limit of this daemon's (pixels
+ * per job: cv_jobs_submit's CV_ELIMIT), not the 400 of a bad field. */
 static enum MHD_Result post_job(cv_http_api *a, struct MHD_Connection *c, const request *r) {
+  char msg[300];
+  if (queue_full(a, msg, sizeof msg)) return send_error(c, MHD_HTTP_TOO_MANY_REQUESTS, msg);
   cv_job_spec spec;
   cv_error err = {0};
   int rc = cv_job_spec_parse(r->body, r->len, &spec, &err);
   uint64_t id = 0;
   if (!rc) rc = cv_jobs_submit(a->cfg.jobs, &spec, &id, &err);
+  if (rc == CV_ELIMIT) return send_error(c, MHD_HTTP_UNPROCESSABLE_CONTENT, err.message);
   if (rc) return send_error(c, status_of(rc), err.message);
   return send_json(c, MHD_HTTP_CREATED, cv_jobs_json(a->cfg.jobs, id, 1));
 }
@@ -370,8 +528,12 @@ static enum MHD_Result handle(void *cls, struct MHD_Connection *c, const char *u
                               size_t *upload_size, void **state) {
   (void)version;
   cv_http_api *a = cls;
-  /* The first call only announces the request; the body comes in pieces. */
+  /* The first call only announces the request; the body comes in pieces.
+   * Its headers are in: the deadline is met, and MHD's idle timeout rules
+   * until the request ends. */
   if (!*state) {
+    header_wait *w = wait_of(c);
+    if (w) wait_unlink(a, w);
     request *r = calloc(1, sizeof(request));
     if (!r) return MHD_NO;
     r->limit = strcmp(url, "/api/scenes") == 0 ? a->cfg.max_upload_bytes : MAX_BODY;
@@ -422,6 +584,15 @@ static enum MHD_Result handle(void *cls, struct MHD_Connection *c, const char *u
 
 /* ---- life cycle ---- */
 
+static void apply_defaults(cv_http_api_config *c) {
+  if (!c->max_upload_bytes) c->max_upload_bytes = CV_HTTP_DEFAULT_MAX_UPLOAD;
+  if (!c->max_connections) c->max_connections = CV_HTTP_DEFAULT_MAX_CONNECTIONS;
+  if (!c->max_connections_per_ip)
+    c->max_connections_per_ip = CV_HTTP_DEFAULT_MAX_CONNECTIONS_PER_IP;
+  if (!c->header_timeout_ms) c->header_timeout_ms = CV_HTTP_DEFAULT_HEADER_TIMEOUT_MS;
+  if (!c->max_queued_jobs) c->max_queued_jobs = CV_HTTP_DEFAULT_MAX_QUEUED_JOBS;
+}
+
 int cv_http_api_new(const cv_http_api_config *cfg, cv_http_api **out, cv_error *err) {
   const char *listen = cfg->listen;
   char host[64];
@@ -460,20 +631,24 @@ int cv_http_api_new(const cv_http_api_config *cfg, cv_http_api **out, cv_error *
   cv_http_api *a = calloc(1, sizeof *a);
   if (!a) return cv_error_set(err, CV_ENOMEM, NULL, 0, "out of memory");
   a->cfg = *cfg;
-  if (!a->cfg.max_upload_bytes) a->cfg.max_upload_bytes = CV_HTTP_DEFAULT_MAX_UPLOAD;
+  apply_defaults(&a->cfg);
   snprintf(a->scenes_dir, sizeof a->scenes_dir, "%s/scenes", cfg->state_dir);
   int rc = cv__upload_queue_new(&a->uploads, err);
   if (rc) {
     free(a);
     return rc;
   }
-  a->d = MHD_start_daemon(flags, (uint16_t)port, NULL, NULL, handle, a, MHD_OPTION_SOCK_ADDR,
-                          (struct sockaddr *)&ss, MHD_OPTION_CONNECTION_LIMIT, (unsigned)256,
-                          /* 512 KiB read per connection per loop round (the default 32 KiB
-                           * took uploads in at about 1.4 MB/s). */
-                          MHD_OPTION_CONNECTION_MEMORY_LIMIT, (size_t)(512u << 10),
-                          MHD_OPTION_CONNECTION_TIMEOUT, (unsigned)30, MHD_OPTION_NOTIFY_COMPLETED,
-                          request_done, NULL, MHD_OPTION_END);
+  a->d = MHD_start_daemon(
+      /* The logger first: it then takes the messages of the other options too. */
+      flags, (uint16_t)port, NULL, NULL, handle, a, MHD_OPTION_EXTERNAL_LOGGER, mhd_log, a,
+      MHD_OPTION_SOCK_ADDR, (struct sockaddr *)&ss, MHD_OPTION_CONNECTION_LIMIT,
+      (unsigned)a->cfg.max_connections, MHD_OPTION_PER_IP_CONNECTION_LIMIT,
+      (unsigned)a->cfg.max_connections_per_ip,
+      /* 512 KiB read per connection per loop round (the default 32 KiB
+       * took uploads in at about 1.4 MB/s). */
+      MHD_OPTION_CONNECTION_MEMORY_LIMIT, (size_t)(512u << 10), MHD_OPTION_CONNECTION_TIMEOUT,
+      IDLE_TIMEOUT_S, MHD_OPTION_NOTIFY_CONNECTION, notify_connection, a,
+      MHD_OPTION_NOTIFY_COMPLETED, request_done, a, MHD_OPTION_END);
   if (!a->d) {
     cv__upload_queue_free(a->uploads);
     free(a);
@@ -498,6 +673,8 @@ void cv_http_api_run(cv_http_api *a) {
   if (!a) return;
   resume_checked_uploads(a);
   MHD_run(a->d);
+  /* After the run: headers that came in by now have been seen. */
+  close_overdue(a);
 }
 
 uint16_t cv_http_api_port(const cv_http_api *a) { return a->port; }

@@ -521,10 +521,25 @@ static int insert_job_row(void *user, cv_error *err) {
   return rc;
 }
 
+/* A job's frames are allocated whole when it is submitted and held until
+ * it ends (about 1 KB a pixel at the peak of an analysis, CONFIG.md), so a
+ * frame over the limit is refused before anything is allocated: an
+ * allocation that fails is a failed job, and one that succeeds may take
+ * the machine's memory from every other job. */
+static int check_pixels(const cv_jobs *js, const cv_job_spec *spec, cv_error *err) {
+  uint64_t pixels = (uint64_t)spec->farm.width * spec->farm.height;
+  if (!js->cfg.max_job_pixels || pixels <= js->cfg.max_job_pixels) return CV_OK;
+  return cv_error_set(err, CV_ELIMIT, "job", 0,
+                      "a %ux%u frame is %" PRIu64 " pixels, over this daemon's limit of %" PRIu64
+                      " pixels per job (max_job_pixels)",
+                      spec->farm.width, spec->farm.height, pixels, js->cfg.max_job_pixels);
+}
+
 int cv_jobs_submit(cv_jobs *js, const cv_job_spec *in, uint64_t *id, cv_error *err) {
   cv_job_spec spec = *in;
   char options[CV_WIRE_OPTIONS_MAX + 1];
-  int rc = cv__job_resolve_scene(js, &spec, err);
+  int rc = check_pixels(js, &spec, err);
+  if (!rc) rc = cv__job_resolve_scene(js, &spec, err);
   if (!rc) rc = cv_job_spec_scene_options(&spec, options, sizeof options, err);
   if (rc) return rc;
   /* The pass loop checks the goal before anything is stored. */

@@ -59,7 +59,11 @@ static int same(const cv_daemon_config *a, const cv_daemon_config *b) {
          strcmp(a->secret_file, b->secret_file) == 0 && strcmp(a->token_file, b->token_file) == 0 &&
          a->heartbeat_ms == b->heartbeat_ms && a->lease_ms == b->lease_ms &&
          a->max_workers == b->max_workers && a->max_upload_bytes == b->max_upload_bytes &&
-         strcmp(a->denoiser, b->denoiser) == 0 && a->analysis_threads == b->analysis_threads;
+         strcmp(a->denoiser, b->denoiser) == 0 && a->analysis_threads == b->analysis_threads &&
+         a->max_http_connections == b->max_http_connections &&
+         a->max_http_connections_per_ip == b->max_http_connections_per_ip &&
+         a->http_header_timeout_ms == b->http_header_timeout_ms &&
+         a->max_job_pixels == b->max_job_pixels && a->max_queued_jobs == b->max_queued_jobs;
 }
 
 static void check_ranges(const cv_daemon_config *c) {
@@ -73,17 +77,25 @@ static void check_ranges(const cv_daemon_config *c) {
   CHECK(c->max_workers >= 1 && c->max_workers <= 65536);
   CHECK(c->max_upload_bytes >= 1024 && c->max_upload_bytes <= (1ull << 31));
   CHECK(c->analysis_threads >= 0 && c->analysis_threads <= 1024);
+  CHECK(c->max_http_connections >= 1 && c->max_http_connections <= 65536);
+  CHECK(c->max_http_connections_per_ip >= 1 && c->max_http_connections_per_ip <= 65536);
+  CHECK(c->http_header_timeout_ms >= 100 && c->http_header_timeout_ms <= 600000);
+  CHECK(c->max_job_pixels >= 1 && c->max_job_pixels <= 16384ull * 16384);
+  CHECK(c->max_queued_jobs >= 1 && c->max_queued_jobs <= 65536);
 }
 
 /* The settings as a config file (new text). */
 static char *config_text(const cv_daemon_config *c) {
-  json_t *o =
-      json_pack("{s:s, s:s, s:s, s:s, s:s, s:I, s:I, s:I, s:I, s:s, s:I}", "state", c->state,
-                "http", c->http, "workers_listen", c->workers_listen, "secret_file", c->secret_file,
-                "token_file", c->token_file, "heartbeat_ms", (json_int_t)c->heartbeat_ms,
-                "lease_ms", (json_int_t)c->lease_ms, "max_workers", (json_int_t)c->max_workers,
-                "max_upload_bytes", (json_int_t)c->max_upload_bytes, "denoiser", c->denoiser,
-                "analysis_threads", (json_int_t)c->analysis_threads);
+  json_t *o = json_pack(
+      "{s:s, s:s, s:s, s:s, s:s, s:I, s:I, s:I, s:I, s:s, s:I, s:I, s:I, s:I, s:I, s:I}", "state",
+      c->state, "http", c->http, "workers_listen", c->workers_listen, "secret_file", c->secret_file,
+      "token_file", c->token_file, "heartbeat_ms", (json_int_t)c->heartbeat_ms, "lease_ms",
+      (json_int_t)c->lease_ms, "max_workers", (json_int_t)c->max_workers, "max_upload_bytes",
+      (json_int_t)c->max_upload_bytes, "denoiser", c->denoiser, "analysis_threads",
+      (json_int_t)c->analysis_threads, "max_http_connections", (json_int_t)c->max_http_connections,
+      "max_http_connections_per_ip", (json_int_t)c->max_http_connections_per_ip,
+      "http_header_timeout_ms", (json_int_t)c->http_header_timeout_ms, "max_job_pixels",
+      (json_int_t)c->max_job_pixels, "max_queued_jobs", (json_int_t)c->max_queued_jobs);
   CHECK(o);
   char *text = json_dumps(o, JSON_COMPACT | JSON_SORT_KEYS);
   json_decref(o);

@@ -119,6 +119,16 @@ foreach t : sh_tests
     workdir: meson.current_build_dir())
 endforeach
 
+# Python tests (standard library only): [name, suite, timeout seconds]
+py_tests = []
+# --- the farm: converged on loopback ---
+py_tests += [['test_http_limits', 'integration', 120]]
+
+foreach t : py_tests
+  test(t[0], python3, args: [files(t[0] + '.py')], suite: t[1], env: test_env, timeout: t[2],
+    workdir: meson.current_build_dir())
+endforeach
+
 # The synthetic-noise accuracy half of test_estimate (see above).
 test('test_estimate_gaussian', executable('test_estimate_gaussian', 'test_estimate.c',
     include_directories: test_inc, dependencies: [denoise_dep, estimate_dep]),

@@ -144,6 +144,12 @@ request POST /api/jobs 404 "${auth[@]}" --data "{\"scene\":\"$(printf 'ab%.0s' $
 head -c 70000 /dev/zero | tr '\0' ' ' >"$work/big.json"
 request POST /api/jobs 413 "${auth[@]}" --data-binary @"$work/big.json" | grep -q 'over the limit' ||
   fail "oversized body"
+# A frame over the pixels a job may have (max_job_pixels, 16 Mpixel by
+# default) is refused as such (422, the limit named), never an attempted
+# allocation that fails (it was a 500 "no memory" and a failed job).
+request POST /api/jobs 422 "${auth[@]}" --data '{"scene":"cornell-box","spp":8,"width":16384,"height":16384}' |
+  grep -q "16384x16384 frame is 268435456 pixels, over this daemon's limit of 16777216 pixels per job (max_job_pixels)" ||
+  fail "a frame over the pixel limit: $(cat "$work/body")"
 request GET /api/jobs 200 | grep -q '"jobs":\[\]' || fail "a refused job was stored"
 request POST /api/jobs 201 "${auth[@]}" --data "$job" | grep -q '"id":1' || fail "submit"
 request GET /api/jobs/1/result.exr 409 | grep -q 'when it is done' || fail "result before done"
@@ -363,4 +369,32 @@ if command -v exrheader >/dev/null; then
   exrheader "$work/cancelled.exr" | grep -q 'cancelled' || fail "the cancelled result does not say so"
   exrheader "$work/cancelled.exr" | grep -q 'error.Y' || fail "the cancelled result has no error map"
 fi
+# --- the limits of a job and of the token's queue, from a config file
+# (CONFIG.md): a frame over max_job_pixels is 422 and one at it is taken;
+# beyond max_queued_jobs unfinished jobs a submission is 429 until one
+# ends; each message names its limit, and nothing refused is stored. No
+# worker: the jobs stay queued. ---
+printf '{"max_job_pixels": 1024, "max_queued_jobs": 2}\n' >"$work/limits.json"
+start_daemon "$work/coord4.log" --state "$work/state4" --http 127.0.0.1:0 --config "$work/limits.json"
+auth4=(-H "Authorization: Bearer $(cat "$work/state4/token")" -H 'Content-Type: application/json')
+request POST /api/jobs 422 "${auth4[@]}" --data '{"scene":"cornell-box","spp":8,"width":33,"height":32}' |
+  grep -q "limit of 1024 pixels per job (max_job_pixels)" || fail "a job over a configured pixel limit"
+request GET /api/jobs 200 | grep -q '"jobs":\[\]' || fail "a job over the pixel limit was stored"
+request POST /api/jobs 201 "${auth4[@]}" --data '{"scene":"cornell-box","spp":8,"width":32,"height":32}' |
+  grep -q '"id":1' || fail "a job at the pixel limit was refused"
+request POST /api/jobs 201 "${auth4[@]}" --data '{"scene":"cornell-box","spp":8,"width":1,"height":1024}' >/dev/null
+request POST /api/jobs 429 "${auth4[@]}" --data '{"scene":"cornell-box","spp":8,"width":16,"height":16}' |
+  grep -q "the limit of queued jobs per token (max_queued_jobs) is 2" || fail "a job over the queue limit"
+[ "$(request GET /api/jobs 200 | grep -o '"id":' | wc -l)" = 2 ] || fail "a job over the queue limit was stored"
+request POST /api/jobs/1/cancel 200 "${auth4[@]}" >/dev/null
+request POST /api/jobs 201 "${auth4[@]}" --data '{"scene":"cornell-box","spp":8,"width":16,"height":16}' |
+  grep -q '"id":3' || fail "a job after one of the queue was cancelled"
+kill "$cpid"
+wait "$cpid" || fail "the limited coordinator did not stop cleanly"
+# The batch form keeps the pixel limit too, refusing before it allocates.
+if "$build/daemon/converged" --state "$work/state5" --workers-listen 127.0.0.1:0 --run-job cornell-box \
+  --spp 1 --width 16384 --height 16384 -o "$work/huge.exr" 2>"$work/huge.log"; then
+  fail "--run-job of a 16384x16384 frame ran"
+fi
+grep -q 'max_job_pixels' "$work/huge.log" || fail "--run-job over the pixel limit: $(cat "$work/huge.log")"
 echo "test_http: all passed"

@@ -159,6 +159,28 @@ static void test_config(void) {
   ASSERT_EQ(c.heartbeat_ms, 1000); /* untouched keys keep their defaults */
   ASSERT_EQ(c.max_upload_bytes, 1048576);
   ASSERT_OK(cv_daemon_config_check(&c, &err));
+  /* The limits (CONFIG.md): defaults, then each from the file. */
+  ASSERT_EQ(c.max_http_connections, 1024);
+  ASSERT_EQ(c.max_http_connections_per_ip, 32);
+  ASSERT_EQ(c.http_header_timeout_ms, 5000);
+  ASSERT_EQ(c.max_job_pixels, 4096 * 4096);
+  ASSERT_EQ(c.max_queued_jobs, 64);
+  ASSERT_EQ(cv_daemon_config_fds_needed(&c), 2 * 1024 + 1024 + CV_CONFIG_SPARE_FDS);
+  write_file(path,
+             "{\"max_http_connections\":4096,\"max_http_connections_per_ip\":64,"
+             "\"http_header_timeout_ms\":2500,\"max_job_pixels\":268435456,\"max_queued_jobs\":8,"
+             "\"max_workers\":16}");
+  ASSERT_OK(cv_daemon_config_load(path, &c, &err));
+  ASSERT_EQ(c.max_http_connections, 4096);
+  ASSERT_EQ(c.max_http_connections_per_ip, 64);
+  ASSERT_EQ(c.http_header_timeout_ms, 2500);
+  ASSERT_EQ(c.max_job_pixels, 16384ull * 16384);
+  ASSERT_EQ(c.max_queued_jobs, 8);
+  ASSERT_EQ(c.lease_ms, 20000); /* the earlier file's keys stay */
+  ASSERT_OK(cv_daemon_config_check(&c, &err));
+  ASSERT_EQ(cv_daemon_config_fds_needed(&c), 2 * 4096 + 16 + CV_CONFIG_SPARE_FDS);
+  c.http[0] = '\0'; /* no HTTP API: no HTTP connections to count */
+  ASSERT_EQ(cv_daemon_config_fds_needed(&c), 16 + CV_CONFIG_SPARE_FDS);
 
   const struct {
     const char *text, *needle;
@@ -167,6 +189,16 @@ static void test_config(void) {
       {"{\"lease_ms\":\"10\"}", "\"lease_ms\" must be a whole number"},
       {"{\"heartbeat_ms\":5}", "\"heartbeat_ms\" must be"},
       {"{\"http\":7}", "\"http\" must be a string"},
+      {"{\"max_http_connections\":0}",
+       "\"max_http_connections\" must be a whole number from 1 to 65536"},
+      {"{\"max_http_connections_per_ip\":65537}", "\"max_http_connections_per_ip\" must be"},
+      {"{\"http_header_timeout_ms\":99}",
+       "\"http_header_timeout_ms\" must be a whole number from 100"},
+      {"{\"max_job_pixels\":268435457}",
+       "\"max_job_pixels\" must be a whole number from 1 to 268435456"},
+      {"{\"max_job_pixels\":1.5}", "\"max_job_pixels\" must be"},
+      {"{\"max_queued_jobs\":-1}", "\"max_queued_jobs\" must be"},
+      {"{\"max_queued_jobs\":1,\"max_queued_jobs\":2}", ""},
       {"[]", "JSON object"},
       {"{\"state\":", ""},
   };
@@ -179,6 +211,17 @@ static void test_config(void) {
     ASSERT_TRUE(strstr(err.source, "converged.json") != NULL);
     ASSERT_TRUE(memcmp(&before, &c, sizeof c) == 0); /* nothing half-applied */
   }
+  /* One address may have all the connections (behind a proxy, every client
+   * is the proxy), not more. */
+  c.max_http_connections_per_ip = c.max_http_connections;
+  ASSERT_OK(cv_daemon_config_check(&c, &err));
+  c.max_http_connections_per_ip = c.max_http_connections + 1;
+  cv_error_clear(&err);
+  ASSERT_EQ(cv_daemon_config_check(&c, &err), CV_EINVAL);
+  ASSERT_TRUE(strstr(err.message,
+                     "max_http_connections_per_ip (4097) must not be above "
+                     "max_http_connections (4096)") != NULL);
+  c.max_http_connections_per_ip = 64;
   c.lease_ms = c.heartbeat_ms;
   cv_error_clear(&err);
   ASSERT_EQ(cv_daemon_config_check(&c, &err), CV_EINVAL);
