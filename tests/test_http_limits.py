@@ -9,11 +9,12 @@ benchmark: the latencies are printed). The per-address limit keeps the
 flood to its share, so the other client never waits behind it; the header
 deadline closes the half-sent connections once it passes, also one that
 keeps trickling a byte at a time (a deadline, not an inactivity timeout)
-and a kept-alive connection that sends no next request. Then the limits'
+and a kept-alive connection that sends no next request. The same limits
+from the command line (2 an address, 1 s) are kept. Then the limits'
 checks at start: a config asking for more connections than the process
 may open files, and a per-address limit above the global one, are refused
 naming the keys, and a soft RLIMIT_NOFILE below what the limits need is
-raised."""
+raised. Every daemon must stop cleanly (no sanitizer report)."""
 import http.client
 import os
 import re
@@ -86,14 +87,21 @@ class Daemon:
             return f.read()
 
     def stop(self):
+        """SIGTERM; returns the exit status (non-zero on a sanitizer's report)."""
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGTERM)
             try:
-                self.proc.wait(10)
+                self.proc.wait(30)
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait()
         self.log.close()
+        return self.proc.returncode
+
+    def stop_cleanly(self, what):
+        code = self.stop()
+        check(code == 0 and "runtime error" not in self.text(),
+              f"{what}: the daemon did not stop cleanly ({code}): {self.text()[-2000:]}")
 
 
 def connect_from(source, port):
@@ -264,7 +272,40 @@ def flood_scenario(work):
             s.close()
         check(d.proc.poll() is None, "the daemon exited during the flood")
     finally:
-        d.stop()
+        d.stop_cleanly("flood")
+
+
+def flags_honoured(work):
+    """The limits from the command line: 2 connections from an address, the
+    third closed at once; the deadline at 1 s."""
+    d = Daemon(work, "flags", ["--max-http-connections-per-ip", "2",
+                               "--http-header-timeout-ms", "1000"])
+    try:
+        if not d.wait_port():
+            check(False, "the daemon with limit flags did not start: " + d.text())
+            return
+        socks = [connect_from("127.0.0.5", d.port) for _ in range(3)]
+        t0 = time.monotonic()
+        for s in socks:
+            try:
+                s.sendall(HALF_HEADER)
+            except OSError:
+                pass
+        ages = {}
+        while len(ages) < 3 and time.monotonic() < t0 + 5:
+            for i, s in enumerate(socks):
+                if i not in ages and closed_by_server(s):
+                    ages[i] = time.monotonic() - t0
+            time.sleep(0.02)
+        found = sorted(ages.values())
+        print(f"--max-http-connections-per-ip 2 --http-header-timeout-ms 1000: 3 connections "
+              f"closed after {', '.join(f'{a:.2f}' for a in found)} s", flush=True)
+        check(len(found) == 3 and found[0] < 0.5 and 0.5 <= found[1] and found[2] < 3.0,
+              f"per-address limit 2 and a 1 s deadline from the flags: closes after {found}")
+        for s in socks:
+            s.close()
+    finally:
+        d.stop_cleanly("flags")
 
 
 def start_refused(work, name, args, limits, needles):
@@ -300,9 +341,9 @@ def start_checks(work):
             check(d.wait_port(), "with a soft fd limit of 256 the daemon did not start: " + d.text())
             soft = soft_limit_of(d.proc.pid)
             print(f"soft RLIMIT_NOFILE 256 raised to {soft} for the default limits", flush=True)
-            check(soft >= 1024 + 1024, f"the soft fd limit was not raised: {soft}")
+            check(soft >= 2 * 1024 + 1024 + 64, f"the soft fd limit was not raised: {soft}")
         finally:
-            d.stop()
+            d.stop_cleanly("raised")
     start_refused(work, "per-ip", ["--max-http-connections", "16",
                                    "--max-http-connections-per-ip", "32"], None,
                   ["max_http_connections_per_ip", "max_http_connections"])
@@ -312,6 +353,7 @@ def main():
     raise_own_fd_limit(FLOOD + 256)
     with tempfile.TemporaryDirectory() as work:
         flood_scenario(work)
+        flags_honoured(work)
         start_checks(work)
     if failures:
         print(f"test_http_limits: {len(failures)} failed")
