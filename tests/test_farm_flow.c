@@ -392,8 +392,8 @@ static void test_crashing_scene(void) {
   cv_farm_on_job_failed(f, on_job_failed, &seen);
   for (int i = 0; i < 2; i++) {
     ASSERT_EQ(cv_farm_next(f, 1, 0, &a, 1), 1u);
-    ASSERT_OK(cv_farm_unit_failed(f, 1, a.unit_id, CV_ECRASHED, "unit 1: the renderer died",
-                                  leased, 16, &count, NULL));
+    ASSERT_OK(cv_farm_unit_failed(f, 1, a.unit_id, CV_ECRASHED, "unit 1: the renderer died", leased,
+                                  16, &count, NULL));
     ASSERT_EQ(seen.calls, 0);
     ASSERT_EQ(count, 0u);
   }

@@ -120,8 +120,8 @@ static int spawn(cv__render_process *p) {
   snprintf(fd_arg, sizeof fd_arg, "%d", sv[1]);
   snprintf(cancel_arg, sizeof cancel_arg, "%d", p->cancel_fd);
   snprintf(threads_arg, sizeof threads_arg, "%d", p->threads);
-  char *argv[] = {"converge-worker",  "--render-process", fd_arg, cancel_arg, threads_arg,
-                  (char *)p->cache_dir, NULL};
+  char *argv[] = {"converge-worker", "--render-process",   fd_arg, cancel_arg,
+                  threads_arg,       (char *)p->cache_dir, NULL};
   pid_t parent = getpid();
   pid_t pid = fork();
   if (pid < 0) {
@@ -164,8 +164,8 @@ int cv__render_process_render(cv__render_process *p, const cv_msg_unit_assign *a
   if (write_all(p->fd, &rq, sizeof rq) == 0 && read_all(p->fd, &rp, sizeof rp) == 0) {
     rp.message[sizeof rp.message - 1] = '\0';
     if (rp.rc == CV_OK && rp.pixel_bytes != tile_bytes(a)) {
-      snprintf(message, message_size, "unit %llu: the renderer process sent %u bytes, not %zu",
-               id, rp.pixel_bytes, tile_bytes(a));
+      snprintf(message, message_size, "unit %llu: the renderer process sent %u bytes, not %zu", id,
+               rp.pixel_bytes, tile_bytes(a));
       reap(p, 1, NULL, 0); /* out of step: start afresh */
       return CV_EINTERNAL;
     }
@@ -277,8 +277,7 @@ static void render_unit(cv__loaded_scene *loaded, const char *cache_dir, int thr
   if (rc == CV_OK)
     rp->pixel_bytes = (uint32_t)tile_bytes(a);
   else if (!atomic_load(child_cancel))
-    snprintf(rp->message, sizeof rp->message, "unit %llu: render failed: %s", id,
-             cv_strerror(rc));
+    snprintf(rp->message, sizeof rp->message, "unit %llu: render failed: %s", id, cv_strerror(rc));
   else
     snprintf(rp->message, sizeof rp->message, "unit %llu: cancelled", id);
 }
@@ -287,8 +286,8 @@ int cv__render_process_main(int fd, int cancel_fd, const char *cache_dir, int th
   /* SIGINT and SIGTERM are the worker's: it ends this process itself. */
   signal(SIGINT, SIG_IGN);
   signal(SIGTERM, SIG_IGN);
-  void *m = mmap(NULL, (size_t)sysconf(_SC_PAGESIZE), PROT_READ | PROT_WRITE, MAP_SHARED,
-                 cancel_fd, 0);
+  void *m =
+      mmap(NULL, (size_t)sysconf(_SC_PAGESIZE), PROT_READ | PROT_WRITE, MAP_SHARED, cancel_fd, 0);
   if (m == MAP_FAILED) {
     cv__log("renderer process: cannot map the cancel page: %s", strerror(errno));
     return 1;

@@ -19,10 +19,10 @@
 #include <sys/types.h>
 
 typedef struct cv__render_process {
-  pid_t pid; /* the child, 0 when none runs */
-  int fd;    /* the parent's end of the socket pair, -1 when none */
-  int cancel_fd;      /* the shared page (a memfd) */
-  atomic_int *cancel; /* in that page: non-zero asks the render to stop */
+  pid_t pid;             /* the child, 0 when none runs */
+  int fd;                /* the parent's end of the socket pair, -1 when none */
+  int cancel_fd;         /* the shared page (a memfd) */
+  atomic_int *cancel;    /* in that page: non-zero asks the render to stop */
   const char *cache_dir; /* borrowed */
   int threads;
   uint64_t started; /* children started, for the log */

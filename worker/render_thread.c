@@ -19,8 +19,7 @@ static void render_unit(cv__render_thread *r) {
                                     r->message, sizeof r->message);
   if (r->rc == CV_ECRASHED) cv__log("%s", r->message);
   if (r->process.started != before && before > 0)
-    cv__log("renderer process started again (%llu so far)",
-            (unsigned long long)r->process.started);
+    cv__log("renderer process started again (%llu so far)", (unsigned long long)r->process.started);
 }
 
 static void *render_main(void *arg) {

@@ -272,8 +272,7 @@ static int render_process_main(int argc, char **argv) {
 }
 
 int main(int argc, char **argv) {
-  if (argc > 1 && strcmp(argv[1], "--render-process") == 0)
-    return render_process_main(argc, argv);
+  if (argc > 1 && strcmp(argv[1], "--render-process") == 0) return render_process_main(argc, argv);
   config cfg;
   int rc = parse_args(argc, argv, &cfg);
   if (rc) {

@@ -86,8 +86,9 @@ void cv__bvh_free(cv_bvh *bvh) {
 static int ray_valid(cv_vec3 org, cv_vec3 dir, float tnear, float tfar) {
   const float m = CV_RAY_MAX_COORDINATE;
   return fabsf(org.x) <= m && fabsf(org.y) <= m && fabsf(org.z) <= m && fabsf(dir.x) <= m &&
-         fabsf(dir.y) <= m && fabsf(dir.z) <= m && (dir.x != 0.0f || dir.y != 0.0f || dir.z != 0.0f) &&
-         tnear >= 0.0f && tfar >= tnear; /* false for NaN */
+         fabsf(dir.y) <= m && fabsf(dir.z) <= m &&
+         (dir.x != 0.0f || dir.y != 0.0f || dir.z != 0.0f) && tnear >= 0.0f &&
+         tfar >= tnear; /* false for NaN */
 }
 
 int cv__bvh_intersect(const cv_bvh *bvh, cv_vec3 org, cv_vec3 dir, float tnear, float tfar,

@@ -44,7 +44,6 @@ static cv_vec3 offset_origin(const cv_render_context *ctx, cv_vec3 p, cv_vec3 ng
   return v3_add(p, v3_scale(ng, side * ctx->ray_epsilon));
 }
 
-
 /* Light sampling at a smooth surface point, MIS-weighted against BSDF
  * sampling unless the light is a delta or the strategy says otherwise. */
 static cv_vec3 next_event(const cv_render_context *ctx, const cv_surface *surf, const cv_bsdf *b,

@@ -219,8 +219,8 @@ static int validate(cv_scene *s, cv_error *err) {
   for (uint32_t i = 0; i < s->num_cameras; i++)
     if (!camera_in_range(&s->cameras[i]))
       return cv_error_set(err, CV_EPARSE, s->source, 0,
-                          "camera %u: a non-finite value, or a position beyond +-%g scene units",
-                          i, (double)CV_SCENE_MAX_COORDINATE);
+                          "camera %u: a non-finite value, or a position beyond +-%g scene units", i,
+                          (double)CV_SCENE_MAX_COORDINATE);
   if (s->has_camera && !camera_in_range(&s->camera))
     return cv_error_set(err, CV_EPARSE, s->source, 0,
                         "the scene's camera has a non-finite value, or a position beyond +-%g "
