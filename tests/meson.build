@@ -31,10 +31,14 @@ c_tests = []
 
 # --- moments and errors (proto/) ---
 c_tests += [['test_moments', 'unit', [], 30]]
+# Numerical stability at 1e9 samples and property tests of the merge.
+c_tests += [['test_moments_stress', 'stress', [], 60]]
 c_tests += [['test_crc32c', 'unit', [], 30]]
 c_tests += [['test_array', 'unit', [], 30]]
 c_tests += [['test_auth', 'unit', [auth_dep], 60]]
 c_tests += [['test_wire', 'unit', [], 60]]
+# Random valid messages and pixel buffers round-trip (fixed seed).
+c_tests += [['test_wire_props', 'unit', [], 60]]
 c_tests += [['test_frame_client', 'unit', [auth_dep], 30]]
 c_tests += [['test_tar', 'unit', [], 60]]
 c_tests += [['test_tar_write', 'unit', [tar_write_dep], 30]]
@@ -42,6 +46,8 @@ c_tests += [['test_scene_upload', 'unit', [scene_upload_dep, worker_process_inc_
 c_tests += [['test_merge', 'unit', [merge_dep], 120]]
 c_tests += [['test_farm_flow', 'unit', [farm_dep], 120]]
 c_tests += [['test_worker_server', 'unit', [farm_dep], 120]]
+# NaN and Inf samples counted through the farm, never merged.
+c_tests += [['test_rejected', 'unit', [farm_dep], 30]]
 c_tests += [['test_job_spec', 'unit', [farm_dep], 30]]
 c_tests += [['test_scheduler', 'unit', [scheduler_dep], 120]]
 c_tests += [['test_store', 'unit', [store_dep], 60]]
@@ -74,6 +80,8 @@ c_tests += [['test_denoise', 'unit', [], 60]]
 # --- error estimator (daemon/analysis/: ncx2, mixture, estimate) ---
 c_tests += [['test_ncx2', 'unit', [], 60]]
 c_tests += [['test_estimate', 'unit', [], 120]]
+# Fireflies of 1e8 and 1e12 through moments, every denoiser and the estimator.
+c_tests += [['test_fireflies', 'stress', [], 60]]
 c_tests += [['test_goal', 'unit', [], 30]]
 c_tests += [['test_pass_loop', 'unit', [], 120]]
 # The estimator's accuracy criteria (issue 4) are not met yet: these run in
