@@ -182,6 +182,9 @@ typedef struct cv_farm_job_status {
   uint64_t units_merged, duplicates, reassigned;
   uint32_t unit_failures;    /* UNIT_FAILED reports counted against it, over its life */
   uint32_t workers_excluded; /* workers given no more of its units (CV_FARM_WORKER_STRIKES) */
+  /* Non-finite samples (NaN, Inf) the workers rejected in its merged units
+   * and its resumed frame: counted per pixel on the wire, never merged. */
+  uint64_t rejected_samples;
   /* Why it failed (the message of the unit failure that failed it), "" if
    * it has not. */
   char error[CV_WIRE_TEXT_MAX + 1];

@@ -31,6 +31,9 @@ typedef struct job {
   char last_failure[CV_WIRE_TEXT_MAX + 1]; /* the latest UNIT_FAILED's message */
   char error[CV_WIRE_TEXT_MAX + 1];        /* set when it fails */
   uint64_t units_merged;
+  /* Non-finite samples the workers rejected in the merged units (and in a
+   * resumed frame): the count the job's status and /metrics show. */
+  uint64_t rejected_samples;
   /* When cv_farm_release_frame freed the frame and left the scheduler: the
    * frame's samples and the scheduler's counts, kept for its status. */
   uint32_t released_spp;
@@ -264,6 +267,7 @@ static int add_job(cv_farm *f, const cv_farm_job_spec *spec, cv_merge *merged, u
   if (!rc) {
     /* A resumed frame starts the job at its samples (a pass boundary). */
     j->pass_end = cv_merge_frame_samples(j->merge);
+    j->rejected_samples = cv_moments_rejected(cv_merge_frame(j->merge));
     rc = cv_scheduler_add_job(f->sched, j->id, spec->priority, spec->width, spec->height,
                               spec->tile, spec->unit_spp, err);
   }
@@ -492,9 +496,11 @@ int cv_farm_result(cv_farm *f, uint64_t worker_id, const cv_msg_unit_result *r, 
     return CV_OK;
   }
   cv_merge_outcome mo;
+  uint64_t rejected = cv_moments_rejected(&tile); /* the merge takes the tile */
   rc = cv_merge_offer(j->merge, u.spp_begin, u.spp_end, &tile, &mo, err);
   if (rc) return rc;
   j->units_merged++;
+  j->rejected_samples += rejected;
   *merged = 1;
   /* It renders this job after all: its failures so far were its own trouble
    * of the moment. Once excluded it stays so (until it reconnects). */
@@ -593,6 +599,7 @@ int cv_farm_job_status_get(const cv_farm *f, uint64_t job_id, cv_farm_job_status
   out->spp_merged = j->merge ? cv_merge_frame_samples(j->merge) : j->released_spp;
   out->pass = j->pass;
   out->units_merged = j->units_merged;
+  out->rejected_samples = j->rejected_samples;
   out->duplicates = j->merge ? st.duplicates : j->released_duplicates;
   out->reassigned = j->merge ? st.reassigned : j->released_reassigned;
   return CV_OK;

@@ -256,7 +256,7 @@ static enum MHD_Result get_workers(cv_http_api *a, struct MHD_Connection *c) {
 static enum MHD_Result get_metrics(cv_http_api *a, struct MHD_Connection *c) {
   static uint64_t ids[MAX_LIST];
   size_t n = cv_jobs_ids(a->cfg.jobs, ids, MAX_LIST);
-  uint64_t merged = 0, duplicates = 0, reassigned = 0, failures = 0;
+  uint64_t merged = 0, duplicates = 0, reassigned = 0, failures = 0, rejected = 0;
   for (size_t i = 0; i < n && i < MAX_LIST; i++) {
     cv_farm_job_status st;
     if (cv_farm_job_status_get(a->cfg.farm, ids[i], &st)) continue;
@@ -264,6 +264,7 @@ static enum MHD_Result get_metrics(cv_http_api *a, struct MHD_Connection *c) {
     duplicates += st.duplicates;
     reassigned += st.reassigned;
     failures += st.unit_failures;
+    rejected += st.rejected_samples;
   }
   cv_jobs_totals t;
   cv_jobs_get_totals(a->cfg.jobs, &t);
@@ -289,6 +290,10 @@ static enum MHD_Result get_metrics(cv_http_api *a, struct MHD_Connection *c) {
                "# HELP converged_unit_failures_total UNIT_FAILED reports from workers.\n"
                "# TYPE converged_unit_failures_total counter\n"
                "converged_unit_failures_total %llu\n"
+               "# HELP converged_rejected_samples_total Non-finite samples workers rejected "
+               "in merged units (jobs of this run).\n"
+               "# TYPE converged_rejected_samples_total counter\n"
+               "converged_rejected_samples_total %llu\n"
                "# HELP converged_http_requests_total HTTP requests served.\n"
                "# TYPE converged_http_requests_total counter\nconverged_http_requests_total "
                "%llu\n"
@@ -299,8 +304,8 @@ static enum MHD_Result get_metrics(cv_http_api *a, struct MHD_Connection *c) {
                cv_worker_server_workers(a->cfg.workers), t.active, t.done, t.cancelled, t.failed,
                (unsigned long long)t.passes_analysed, (unsigned long long)merged,
                (unsigned long long)duplicates, (unsigned long long)reassigned,
-               (unsigned long long)failures, (unsigned long long)a->requests,
-               (unsigned long long)a->header_timeouts) < 0)
+               (unsigned long long)failures, (unsigned long long)rejected,
+               (unsigned long long)a->requests, (unsigned long long)a->header_timeouts) < 0)
     return MHD_NO;
   return send_text(c, MHD_HTTP_OK, "text/plain; version=0.0.4", body);
 }

@@ -169,6 +169,9 @@ static int write_result(const job *j, cv_error *err) {
   if (report) {
     json_object_set_new(report, "scene", json_string(j->spec.scene));
     json_object_set_new(report, "job", json_integer((json_int_t)j->id));
+    /* The frame's own count: it survives a restart, as the EXR's does. */
+    json_object_set_new(report, "rejected_samples",
+                        json_integer((json_int_t)cv_moments_rejected(j->frame)));
     cv__job_path(j, "report.json", path, sizeof path);
     rc = cv_outputs_write_report(path, report, err);
   }

@@ -61,6 +61,7 @@ json_t *cv_jobs_json(const cv_jobs *js, uint64_t id, int with_passes) {
   json_object_set_new(o, "reassigned", json_integer((json_int_t)st.reassigned));
   json_object_set_new(o, "unit_failures", json_integer((json_int_t)st.unit_failures));
   json_object_set_new(o, "workers_excluded", json_integer((json_int_t)st.workers_excluded));
+  json_object_set_new(o, "rejected_samples", json_integer((json_int_t)st.rejected_samples));
   json_object_set_new(o, "created_ms", json_integer(j->created_ms));
   json_object_set_new(o, "finished_ms",
                       j->finished_ms ? json_integer(j->finished_ms) : json_null());

@@ -218,7 +218,8 @@ int cv_wire_decode(uint32_t type, const unsigned char *payload, size_t len, cv_w
 /* Packs the moments of m (tile_w x tile_h pixels) into out, which must hold
  * m->width * m->height * CV_WIRE_PIXEL_BYTES: counts exact, means and M2 as
  * float32 (their rounding, ~6e-8 relative, is far below any Monte Carlo
- * noise; the coordinator merges in double). */
+ * noise; the coordinator merges in double), saturated at +-FLT_MAX so a
+ * finite moment never becomes an infinity the unpacker refuses. */
 void cv_wire_pixels_pack(const cv_moments *m, unsigned char *out);
 
 /* Unpacks tile pixels into m (already initialised to the tile's rectangle).

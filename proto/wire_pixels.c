@@ -7,7 +7,18 @@
 #include "cv_wire.h"
 #include "wire_bytes.h"
 
+#include <float.h>
 #include <math.h>
+
+/* A double as float32, saturated: a finite sample beyond float range (a
+ * firefly of 1e20 has an M2 of 1e40) must not become an Inf, which the
+ * coordinator refuses -- the unit would be refused from every worker that
+ * renders it. The film saturates the same way (cv_film.h). */
+static float saturate(double v) {
+  if (v > FLT_MAX) return FLT_MAX;
+  if (v < -FLT_MAX) return -FLT_MAX;
+  return (float)v;
+}
 
 void cv_wire_pixels_pack(const cv_moments *m, unsigned char *out) {
   size_t n = (size_t)m->width * (size_t)m->height;
@@ -16,10 +27,10 @@ void cv_wire_pixels_pack(const cv_moments *m, unsigned char *out) {
     const cv_pixel_moments *p = &m->pixels[i];
     cv__ww_uint(&b, p->n, 4);
     cv__ww_uint(&b, p->rejected, 4);
-    for (int c = 0; c < 3; c++) cv__ww_f32(&b, (float)p->mean[c]);
-    for (int c = 0; c < 3; c++) cv__ww_f32(&b, (float)p->m2[c]);
-    for (int k = 0; k < CV_FEATURE_COUNT; k++) cv__ww_f32(&b, (float)p->feature_mean[k]);
-    for (int k = 0; k < CV_FEATURE_COUNT; k++) cv__ww_f32(&b, (float)p->feature_m2[k]);
+    for (int c = 0; c < 3; c++) cv__ww_f32(&b, saturate(p->mean[c]));
+    for (int c = 0; c < 3; c++) cv__ww_f32(&b, saturate(p->m2[c]));
+    for (int k = 0; k < CV_FEATURE_COUNT; k++) cv__ww_f32(&b, saturate(p->feature_mean[k]));
+    for (int k = 0; k < CV_FEATURE_COUNT; k++) cv__ww_f32(&b, saturate(p->feature_m2[k]));
   }
 }
 

@@ -72,6 +72,11 @@ done
 request GET /api/jobs 200 | grep -q '"state":"running"' || fail "no running job listed"
 request GET /metrics 200 | grep -q '^converged_workers 1$' || fail "metrics: workers"
 request GET /metrics 200 | grep -q '^converged_units_merged_total [1-9]' || fail "metrics: units"
+# The Cornell box has no non-finite sample: the counts are there, and 0
+# (test_rejected.c checks non-zero ones through the farm).
+request GET /metrics 200 | grep -q '^converged_rejected_samples_total 0$' ||
+  fail "metrics: rejected samples"
+request GET /api/jobs/1 200 | grep -q '"rejected_samples":0,' || fail "job: rejected samples"
 
 # Bad requests: the right code and a JSON message each.
 request GET /api/jobs/2 404 | grep -q '"error":"no job 2"' || fail "unknown job"
@@ -201,7 +206,10 @@ e = j['estimate']
 assert e['goal_value'] + 2 * e['goal_se'] <= 0.002, e
 assert len(j['passes']) >= 1 and j['passes'][-1]['spp'] == j['spp_done']
 assert j['outputs']['result'] == '/api/jobs/2/result.exr'
+assert j['rejected_samples'] == 0, j
 PY
+grep -q '"rejected_samples": *0' "$work/state2/jobs/2/report.json" ||
+  fail "report.json has no rejected-samples count"
 curl -s -f -o "$work/goal.exr" "$api/api/jobs/2/result.exr" || fail "fetch the goal job"
 if command -v exrheader >/dev/null; then
   exrheader "$work/goal.exr" | grep -q 'goal met' || fail "the result does not say why it stopped"
