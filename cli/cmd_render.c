@@ -21,6 +21,13 @@
 
 #define MAX_SPP (1u << 24)
 #define MAX_SIDE 16384
+/* A render holds about 1 KB a pixel at its peak (moments, film, denoiser
+ * and estimator buffers: 1 GB at 1024x1024), so a 16384x16384 image would
+ * need 270 GB and be killed by the OOM killer on any machine we know, after
+ * the scene loaded. The default is the daemon's max_job_pixels (CONFIG.md);
+ * --max-pixels raises it on a machine with the memory. */
+#define DEFAULT_MAX_PIXELS (4096ll * 4096ll)
+#define MAX_MAX_PIXELS ((long long)MAX_SIDE * MAX_SIDE)
 
 static void render_usage(FILE *out) {
   fprintf(out,
@@ -41,6 +48,8 @@ static void render_usage(FILE *out) {
           "  --denoiser NAME      denoiser (default: the first of `converge denoise --help`)\n"
           "  --param NAME=VALUE   denoiser.NAME or estimator.NAME, repeatable\n"
           "  --width W, --height H  image size (default 512 x 512, max %d)\n"
+          "  --max-pixels N       refuse a larger width x height (default %lld, about\n"
+          "                       1 KB of memory a pixel)\n"
           "  --seed S             random seed (default 1); same seed, same image\n"
           "  --max-depth D        path vertices, camera hit = 1 (default 8)\n"
           "  --threads N          render threads (default: all cores)\n"
@@ -53,7 +62,7 @@ static void render_usage(FILE *out) {
           "                       or an equirectangular .hdr/.exr map\n"
           "  --strategy S         mis (default), nee or bsdf (for testing the estimators)\n"
           "  -q, --quiet          no progress bar, no summary line\n",
-          MAX_SPP, MAX_SIDE);
+          MAX_SPP, MAX_SIDE, DEFAULT_MAX_PIXELS);
 }
 
 static const char cmd_name[] = "converge render";
@@ -98,6 +107,7 @@ enum {
   OPT_JSON,
   OPT_DENOISER,
   OPT_PARAM,
+  OPT_MAX_PIXELS,
 };
 
 typedef struct render_args {
@@ -113,6 +123,7 @@ typedef struct render_args {
   double max_seconds;
   const char *denoiser;
   cv__param_list params;
+  long long max_pixels;
 } render_args;
 
 /* Returns 0, or the exit code to stop with. */
@@ -122,6 +133,7 @@ static int parse_args(int argc, char **argv, render_args *a) {
       {"output", required_argument, 0, 'o'},
       {"width", required_argument, 0, OPT_WIDTH},
       {"height", required_argument, 0, OPT_HEIGHT},
+      {"max-pixels", required_argument, 0, OPT_MAX_PIXELS},
       {"seed", required_argument, 0, OPT_SEED},
       {"max-depth", required_argument, 0, OPT_MAX_DEPTH},
       {"threads", required_argument, 0, OPT_THREADS},
@@ -142,6 +154,7 @@ static int parse_args(int argc, char **argv, render_args *a) {
       {0, 0, 0, 0},
   };
   memset(a, 0, sizeof *a);
+  a->max_pixels = DEFAULT_MAX_PIXELS;
   cv_render_settings_default(&a->settings);
   cv_scene_options_default(&a->scene_options);
   long long v;
@@ -164,6 +177,10 @@ static int parse_args(int argc, char **argv, render_args *a) {
       case OPT_HEIGHT:
         if (cv__parse_int(cmd_name, "--height", optarg, 1, MAX_SIDE, &v)) return 2;
         a->settings.height = (int)v;
+        break;
+      case OPT_MAX_PIXELS:
+        if (cv__parse_int(cmd_name, "--max-pixels", optarg, 1, MAX_MAX_PIXELS, &a->max_pixels))
+          return 2;
         break;
       case OPT_SEED:
         if (cv__parse_int(cmd_name, "--seed", optarg, 0, INT64_MAX, &v)) return 2;
@@ -275,6 +292,14 @@ static int parse_args(int argc, char **argv, render_args *a) {
   a->goal.max_seconds = a->max_seconds;
   if (!a->output) {
     fprintf(stderr, "converge render: -o OUT.exr is required\n");
+    return 2;
+  }
+  long long pixels = (long long)a->settings.width * a->settings.height;
+  if (pixels > a->max_pixels) {
+    fprintf(stderr,
+            "converge render: a %dx%d image is %lld pixels, over the limit of %lld (--max-pixels; "
+            "about 1 KB of memory a pixel)\n",
+            a->settings.width, a->settings.height, pixels, a->max_pixels);
     return 2;
   }
   return 0;
@@ -411,6 +436,9 @@ int cv_cmd_render(int argc, char **argv) {
     char *report_path = a.json ? NULL : cv__report_path_for(a.output);
     json_t *report = cv_report_job(loop);
     if (report) json_object_set_new(report, "scene", json_string(scene_name));
+    if (report)
+      json_object_set_new(report, "rejected_samples",
+                          json_integer((json_int_t)cv_moments_rejected(&m)));
     rc = (!a.json && !report_path) ? 1 : cv__write_report(cmd_name, report_path, report);
     free(report_path);
   }

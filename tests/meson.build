@@ -82,6 +82,8 @@ c_tests += [['test_ncx2', 'unit', [], 60]]
 c_tests += [['test_estimate', 'unit', [], 120]]
 # Fireflies of 1e8 and 1e12 through moments, every denoiser and the estimator.
 c_tests += [['test_fireflies', 'stress', [], 60]]
+# 1x1, 1x10000, 10000x1 films through every denoiser and the estimator.
+c_tests += [['test_image_sizes', 'stress', [], 60]]
 c_tests += [['test_goal', 'unit', [], 30]]
 c_tests += [['test_pass_loop', 'unit', [], 120]]
 # The estimator's accuracy criteria (issue 4) are not met yet: these run in
@@ -118,6 +120,8 @@ sh_tests = []
 sh_tests += [['test_cli_errors', 'integration', 120]]
 sh_tests += [['test_exr_readers', 'integration', 60]]
 sh_tests += [['test_cli_denoise', 'integration', 120]]
+# 1x1, 1x10000, 10000x1 through render, denoise, estimate; 8192x8192 refused.
+sh_tests += [['test_cli_sizes', 'stress', 300]]
 # --- the farm: converged and converge-worker processes on loopback ---
 sh_tests += [['test_farm', 'integration', 600]]
 sh_tests += [['test_http', 'integration', 300]]
