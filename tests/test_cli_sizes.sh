@@ -7,7 +7,8 @@
 # the memory limit: a render holds about 1 KB a pixel at its peak (1 GB at
 # 1024x1024, README), so 8192x8192 (67 GB) would be killed by the OOM
 # killer; it is refused at once, exit 2, with the limit named and no file
-# written, unless --max-pixels raises the limit.
+# written, unless --max-pixels raises the limit; the daemon refuses such a
+# job by its max_job_pixels.
 set -u
 converge=${CV_CONVERGE:?}
 command -v oiiotool >/dev/null || { echo "FAIL: oiiotool not installed (openimageio-tools)"; exit 1; }
@@ -83,6 +84,16 @@ grep -q '8192x8192 image is 67108864 pixels, over the limit of 16777216 (--max-p
 grep -q 'over the limit of 999' "$tmp/err" || fail "--max-pixels 999: $(head -c 300 "$tmp/err")"
 "$converge" render --width 40 --height 25 --spp 1 --max-pixels 1000 -q -o "$tmp/l.exr" 2>"$tmp/err" ||
   fail "1000 pixels at --max-pixels 1000 refused: $(head -c 300 "$tmp/err")"
+# The daemon: an 8192x8192 job is over its default max_job_pixels (16
+# Mpixel, CONFIG.md) and refused before anything is allocated (test_http
+# checks the HTTP 422 of the same limit).
+build=${CV_BUILD_DIR:?}
+if "$build/daemon/converged" --state "$tmp/state" --workers-listen 127.0.0.1:0 --run-job cornell-box \
+  --spp 1 --width 8192 --height 8192 -o "$tmp/job.exr" 2>"$tmp/err"; then
+  fail "converged --run-job of an 8192x8192 frame ran"
+fi
+grep -q '8192x8192 frame is 67108864 pixels.*max_job_pixels' "$tmp/err" ||
+  fail "converged 8192x8192: $(head -c 300 "$tmp/err")"
 
 if [ $failures -ne 0 ]; then
   echo "$failures failure(s)"
