@@ -299,6 +299,12 @@ static void test_properties(void) {
         }
         double used = check_bound(what, (double)m, mean_of(all[r], k), m2_of(all[r], k), &ref);
         if (used > worst) worst = used;
+        /* And directly: the merges against the sequential adds, each
+         * within the bound of the truth, so within twice it of each other. */
+        double kappa = sqrt(1.0 + (double)(m * ref.mean * ref.mean / ref.m2));
+        if (r > 0 && !(fabs(m2_of(all[r], k) - m2_of(&seq, k)) <=
+                       4.0 * (double)m * U_ROUND * kappa * (double)ref.m2))
+          CV_FAIL("%s: M2 %.17g vs sequential %.17g", what, m2_of(all[r], k), m2_of(&seq, k));
       }
     }
   }
