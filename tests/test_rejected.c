@@ -9,17 +9,25 @@
  *  - a result whose wire pixels are themselves non-finite (a NaN mean, an
  *    Inf M2) or whose counts do not add up is refused, merged nowhere and
  *    counted nowhere, and the unit is still there for a good result;
+ *  - through the daemon's jobs (cv_jobs.h: the pass loop, the analysis
+ *    thread, the store), the job's JSON and its report.json carry the
+ *    same count once it is done;
  *  - a finite sample too bright for float32 (1e20: M2 1e40) still arrives
  *    as a finite, saturated unit instead of one the coordinator refuses
  *    (which dropped every worker that rendered it). */
 #include "cv_farm.h"
+#include "cv_job_spec.h"
+#include "cv_jobs.h"
+#include "cv_store.h"
 #include "cv_test.h"
 #include "test_util.h"
 
 #include <float.h>
+#include <jansson.h>
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
+#include <time.h>
 
 #define W 32
 #define H 16
@@ -210,6 +218,58 @@ static void test_beyond_float(void) {
   cv_farm_free(f);
 }
 
+/* The same poisoned units through cv_jobs: the job JSON (GET /api/jobs/ID,
+ * whose farm status /metrics sums) and report.json count them. */
+static void test_job_report(const char *dir) {
+  cv_farm *farm;
+  cv_store *store;
+  cv_jobs *jobs;
+  cv_error err = {0};
+  char path[600];
+  ASSERT_OK(cv_farm_new(60000, &farm, NULL));
+  ASSERT_OK(cv_store_open(cv_test_pathf(path, sizeof path, "%s/converge.db", dir), &store, &err));
+  cv_jobs_config cfg = {.state_dir = dir, .farm = farm, .store = store, .analysis_threads = 1};
+  ASSERT_OK(cv_jobs_new(&cfg, &jobs, &err));
+  const char *text =
+      "{\"scene\":\"cornell-box\",\"spp\":8,\"pass_spp\":8,\"width\":32,"
+      "\"height\":16,\"tile\":16,\"unit_spp\":4}";
+  cv_job_spec spec;
+  uint64_t id;
+  if (cv_job_spec_parse(text, strlen(text), &spec, &err) || cv_jobs_submit(jobs, &spec, &id, &err))
+    CV_FAIL("submit: %s", err.message);
+  static cv_msg_unit_assign units[16];
+  static unsigned char px[TILE * TILE * CV_WIRE_PIXEL_BYTES];
+  size_t n = cv_farm_next(farm, 1, 0, units, 16);
+  ASSERT_EQ(n, 4);
+  uint64_t expected = 0;
+  for (size_t k = 0; k < n; k++) {
+    expected += render(&units[k], px, 0.0);
+    if (deliver(farm, &units[k], px, &err)) CV_FAIL("unit %zu: %s", k, err.message);
+  }
+  /* The analysis thread denoises, estimates and writes the report. */
+  for (int i = 0; i < 3000 && cv_jobs_active(jobs, id); i++) {
+    cv_jobs_poll(jobs, (uint64_t)i * 10);
+    nanosleep(&(struct timespec){0, 10000000}, NULL);
+  }
+  if (cv_jobs_active(jobs, id)) CV_FAIL("the job did not finish in 30 s");
+  json_t *j = cv_jobs_json(jobs, id, 0);
+  ASSERT_TRUE(j != NULL);
+  ASSERT_TRUE(strcmp(json_string_value(json_object_get(j, "state")), "done") == 0);
+  ASSERT_EQ(json_integer_value(json_object_get(j, "rejected_samples")), expected);
+  json_decref(j);
+  json_error_t jerr;
+  json_t *report = json_load_file(
+      cv_test_pathf(path, sizeof path, "%s/jobs/%llu/report.json", dir, (unsigned long long)id), 0,
+      &jerr);
+  if (!report) CV_FAIL("%s: %s", path, jerr.text);
+  ASSERT_EQ(json_integer_value(json_object_get(report, "rejected_samples")), expected);
+  json_decref(report);
+  printf("rejected: %llu counted in the job JSON and report.json\n", (unsigned long long)expected);
+  cv_jobs_free(jobs);
+  cv_store_close(store);
+  cv_farm_free(farm);
+}
+
 int main(void) {
   char dir[256];
   cv_test_make_tmpdir(dir, sizeof dir, "cv-rejected");
@@ -217,6 +277,7 @@ int main(void) {
   cv_test_write_file(scene_path, "cornell-box", 11);
   test_counted_never_merged();
   test_beyond_float();
+  test_job_report(dir);
   cv_test_remove_tree(dir);
   printf("test_rejected: ok\n");
   return 0;
