@@ -44,3 +44,18 @@ run_target('bench-upload', command: [files('upload_latency.sh'), meson.project_b
 # each of five jobs in a row (ended jobs keep no frames).
 run_target('bench-memory', command: [files('daemon_memory.sh'), meson.project_build_root()],
   depends: [converged_exe, worker_exe])
+
+# `ninja -C build bench-time-vs-error`: run time against error on the
+# reference scenes: fixed spp 16..4096, the oracle's spp for a relMSE and a
+# p95 goal, goal-driven runs (the pass loop of `converge render --goal`)
+# against it; CSV and SVG plots in bench-out/time-vs-error (see README.md;
+# all nine scenes with 5 seeds take an hour or more on 2 cores: the binary
+# takes --scene, --seeds, --max-spp, --size, --quick).
+time_vs_error_exe = executable('time_vs_error', 'time_vs_error.c', 'time_vs_error_out.c',
+  'svg_plot.c',
+  c_args: ['-DCV_SOURCE_ROOT="@0@"'.format(meson.project_source_root()),
+           '-DCV_BENCH_CACHE_DEFAULT="@0@"'.format(meson.project_build_root() / 'bench-cache'),
+           '-DCV_BENCH_OUT_DEFAULT="@0@"'.format(meson.project_build_root() / 'bench-out' / 'time-vs-error'),
+           '-DCV_BUILDTYPE="@0@"'.format(get_option('buildtype'))],
+  dependencies: [render_dep, image_dep, denoise_dep, estimate_dep, reference_scenes_dep])
+run_target('bench-time-vs-error', command: [time_vs_error_exe])

@@ -21,7 +21,7 @@ fixtures_dep = declare_dependency(link_with: fixtures_lib)
 # The nine reference scenes and their high-spp references
 # (reference_scenes.h): the accuracy tests and bench/bench_denoise.c share
 # them, so the dependency is declared here, before bench/ is read.
-reference_scenes_lib = static_library('cv_reference_scenes', 'reference_scenes.c',
+reference_scenes_lib = static_library('cv_reference_scenes', 'reference_scenes.c', 'true_error.c',
   dependencies: [render_dep, image_dep])
 reference_scenes_dep = declare_dependency(link_with: reference_scenes_lib,
   include_directories: include_directories('.'), dependencies: [render_dep, image_dep])

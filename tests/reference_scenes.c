@@ -376,8 +376,8 @@ static int interleave(const cv_image *img, const char *const names[3], int non_n
  * CV_OK; CV_ENOTFOUND, err untouched, if absent or of another key (stored
  * key, or "" if none, in stored_key): not an error, the caller goes on to
  * the next place; another code, with err, if the file is broken. */
-static int reference_read(const char *path, const char *key, cv_reference *r,
-                          char stored_key[CV_REFERENCE_KEY_SIZE], cv_error *err) {
+static int reference_read(const char *path, const char *key, int width, int height,
+                          cv_reference *r, char stored_key[CV_REFERENCE_KEY_SIZE], cv_error *err) {
   memset(r, 0, sizeof *r);
   if (stored_key) stored_key[0] = '\0';
   if (access(path, F_OK) != 0) return CV_ENOTFOUND;
@@ -392,7 +392,7 @@ static int reference_read(const char *path, const char *key, cv_reference *r,
     return CV_ENOTFOUND;
   }
   rc = CV_EPARSE;
-  if (spp && img.width == SIDE && img.height == SIDE &&
+  if (spp && img.width == width && img.height == height &&
       interleave(&img, mean_names, 0, &r->mean) == CV_OK &&
       interleave(&img, var_names, 1, &r->variance) == CV_OK) {
     r->width = img.width;
@@ -407,7 +407,7 @@ static int reference_read(const char *path, const char *key, cv_reference *r,
     return cv_error_set(err, rc, path, 0,
                         "reference of key %s is not %dx%d with finite R,G,B and variance.R/G/B "
                         "and converge:spp",
-                        key, SIDE, SIDE);
+                        key, width, height);
   }
   return CV_OK;
 }
@@ -442,7 +442,7 @@ static int reference_render(const cv_ref_scene *rs, const cv_scene *scene,
   st.seed = CV_REFERENCE_SEED;
   st.threads = 0;
   cv_moments m;
-  int rc = cv_moments_init(&m, 0, 0, SIDE, SIDE);
+  int rc = cv_moments_init(&m, 0, 0, st.width, st.height);
   if (rc) return cv_error_set(err, rc, rs->name, 0, "reference: out of memory");
   progress p = {rs->name, cv__monotonic_seconds(), 0.0};
   double t0 = cv__monotonic_seconds();
@@ -457,7 +457,7 @@ static int reference_render(const cv_ref_scene *rs, const cv_scene *scene,
   cv_moments_free(&m);
   if (rc) return rc;
   cv_image img;
-  rc = cv_image_init(&img, SIDE, SIDE);
+  rc = cv_image_init(&img, st.width, st.height);
   for (int c = 0; c < 3 && rc == CV_OK; c++) {
     float *mean = cv_image_add_channel(&img, mean_names[c]);
     float *var = cv_image_add_channel(&img, var_names[c]);
@@ -465,7 +465,7 @@ static int reference_render(const cv_ref_scene *rs, const cv_scene *scene,
       rc = CV_ENOMEM;
       break;
     }
-    for (size_t i = 0; i < (size_t)SIDE * SIDE; i++) {
+    for (size_t i = 0; i < (size_t)st.width * (size_t)st.height; i++) {
       mean[i] = film.color[3 * i + c];
       var[i] = film.variance[3 * i + c];
     }
@@ -519,13 +519,14 @@ int cv_reference_get(const cv_ref_paths *p, const cv_ref_scene *rs, const cv_sce
     return rc;
   if (p->committed_dir[0]) {
     if ((rc = committed_path(p, rs, committed, sizeof committed, err))) return rc;
-    rc = reference_read(committed, key, out, committed_key, err);
+    rc = reference_read(committed, key, settings->width, settings->height, out, committed_key,
+                        err);
     if (rc != CV_ENOTFOUND) {
       out->origin = CV_REFERENCE_COMMITTED;
       return rc;
     }
   }
-  rc = reference_read(cached, key, out, NULL, err);
+  rc = reference_read(cached, key, settings->width, settings->height, out, NULL, err);
   if (rc == CV_OK) {
     out->origin = CV_REFERENCE_CACHED;
     return rc;
@@ -558,7 +559,7 @@ int cv_reference_get(const cv_ref_paths *p, const cv_ref_scene *rs, const cv_sce
   double seconds = 0.0;
   if ((rc = reference_render(rs, scene, settings, cached, key, &seconds, err))) return rc;
   fprintf(stderr, "*** %s reference rendered in %.1f s ***\n", rs->name, seconds);
-  rc = reference_read(cached, key, out, NULL, err);
+  rc = reference_read(cached, key, settings->width, settings->height, out, NULL, err);
   if (rc == CV_ENOTFOUND) rc = cv_error_set(err, CV_EIO, cached, 0, "reference vanished");
   out->origin = CV_REFERENCE_RENDERED;
   return rc;
@@ -580,7 +581,7 @@ int cv_reference_update(const cv_ref_paths *p, const cv_ref_scene *rs, int force
     cv_scene_free(scene);
     return rc;
   }
-  rc = reference_read(path, key, &r, stored, err);
+  rc = reference_read(path, key, st.width, st.height, &r, stored, err);
   cv_reference_free(&r);
   int up_to_date = rc == CV_OK;
   if (up_to_date && !force) {

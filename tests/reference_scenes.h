@@ -109,7 +109,10 @@ typedef struct cv_reference {
 
 /* The valid reference of rs (scene and settings as cv_ref_scene_load gave
  * them), from the committed file, the cache, or rendered into the cache on
- * all cores (slow; says so on stderr). out is new (cv_reference_free). */
+ * all cores (slow; says so on stderr). out is new (cv_reference_free). A
+ * caller may change settings' width and height (bench/time_vs_error.c's
+ * --size): the key covers the size, so such a reference is rendered into
+ * the cache at that size (the committed ones are all 128x128). */
 int cv_reference_get(const cv_ref_paths *p, const cv_ref_scene *rs, const cv_scene *scene,
                      const cv_render_settings *settings, cv_reference *out, cv_error *err);
 
