@@ -92,10 +92,14 @@ static int inside(double v, double lo, double hi, cv_svg_scale scale) {
 static int ticks(double lo, double hi, cv_svg_scale scale, double *out, int max) {
   int n = 0;
   if (scale == CV_SVG_LOG) {
-    for (double e = floor(log10(lo)); e <= ceil(log10(hi)) && n < max; e++) {
-      double v = pow(10.0, e);
-      if (v >= lo * (1 - 1e-9) && v <= hi * (1 + 1e-9)) out[n++] = v;
-    }
+    /* Over two decades or fewer, 2x and 5x too: a decade alone would
+     * leave a panel with two labels. */
+    int fine = log10(hi / lo) <= 2.01;
+    for (double e = floor(log10(lo)); e <= ceil(log10(hi)) && n < max; e++)
+      for (int m = 1; m <= 5 && n < max; m += fine ? (m == 1 ? 1 : 3) : 5) {
+        double v = m * pow(10.0, e);
+        if (v >= lo * (1 - 1e-9) && v <= hi * (1 + 1e-9)) out[n++] = v;
+      }
   } else if (scale == CV_SVG_LOGIT) {
     static const double ps[] = {0.001, 0.01, 0.1, 0.5, 0.9, 0.99, 0.999, 0.9999};
     for (size_t i = 0; i < sizeof ps / sizeof ps[0] && n < max; i++)
@@ -107,8 +111,14 @@ static int ticks(double lo, double hi, cv_svg_scale scale, double *out, int max)
 }
 
 static void tick_label(double v, cv_svg_scale scale, char *buf, size_t size) {
-  if (scale == CV_SVG_LOG)
-    snprintf(buf, size, "1e%d", (int)lround(log10(v)));
+  if (scale == CV_SVG_LOG) {
+    int e = (int)floor(log10(v) + 1e-9);
+    long m = lround(v / pow(10.0, e));
+    if (m == 1)
+      snprintf(buf, size, "1e%d", e);
+    else
+      snprintf(buf, size, "%lde%d", m, e);
+  }
   else
     snprintf(buf, size, "%g", v);
 }

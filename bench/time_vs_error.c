@@ -66,6 +66,7 @@ typedef struct options {
   int seeds, size;
   uint32_t max_spp, ref_spp, goal_cap;
   const char *out_dir, *cache_dir, *scenes_dir;
+  int replot; /* only the plots, from out_dir's CSV files */
 } options;
 
 static const char *const goal_names[TVE_GOALS] = {"relmse", "p95"};
@@ -485,7 +486,7 @@ static void usage(FILE *f) {
   fprintf(f,
           "usage: time_vs_error [--scene NAME]... [--seeds N] [--size N] [--max-spp N]\n"
           "                     [--out DIR] [--cache DIR] [--scenes DIR] [--ref-spp N]\n"
-          "                     [--goal-cap N] [--quick]\n"
+          "                     [--goal-cap N] [--quick] [--replot]\n"
           "  --seeds N     goal-driven runs per scene and goal (default 5)\n"
           "  --size N      image side (default 128; other sizes render their references\n"
           "                into the cache on first use: at 512, minutes per scene)\n"
@@ -494,6 +495,8 @@ static void usage(FILE *f) {
           "  --ref-spp N   reference spp instead of the table's (own cache entry)\n"
           "  --quick       smoke run: cornell-box only unless --scene, 32x32, max spp 64,\n"
           "                1 seed, 1024-spp reference (each unless given)\n"
+          "  --replot      no renders: the summary and the plots again from the CSV files\n"
+          "                in --out (after a change to the plots)\n"
           "Defaults: --out %s, --cache %s (or BENCH_CACHE),\n"
           "--scenes %s/scenes (or CV_SCENES).\n",
           CV_BENCH_OUT_DEFAULT, CV_BENCH_CACHE_DEFAULT, CV_SOURCE_ROOT);
@@ -529,6 +532,9 @@ static int parse_args(int argc, char **argv, options *o) {
       continue;
     } else if (strcmp(a, "--scenes") == 0 && v) {
       o->scenes_dir = argv[++i];
+      continue;
+    } else if (strcmp(a, "--replot") == 0) {
+      o->replot = 1;
       continue;
     } else if (strcmp(a, "--quick") == 0) {
       quick = 1;
@@ -601,6 +607,19 @@ int main(int argc, char **argv) {
       fprintf(stderr, ")\n");
       return 2;
     }
+  cv_error err = {0};
+  char buf[CV_ERROR_MESSAGE_MAX + 300];
+  if (opt.replot) {
+    tve_results res = {0};
+    rc = tve_read_csv(&res, opt.out_dir, &err);
+    if (rc == CV_OK) {
+      print_summary(&res);
+      rc = tve_write_plots(&res, opt.out_dir, &err);
+    }
+    if (rc) fprintf(stderr, "time_vs_error: %s\n", cv_error_format(&err, buf, sizeof buf));
+    tve_results_free(&res);
+    return rc ? 1 : 0;
+  }
   char default_scenes[PATH_MAX], real_scenes[PATH_MAX], committed[PATH_MAX];
   if (!opt.scenes_dir || !opt.scenes_dir[0]) {
     snprintf(default_scenes, sizeof default_scenes, "%s/scenes", CV_SOURCE_ROOT);
@@ -612,8 +631,6 @@ int main(int argc, char **argv) {
   int use_committed = opt.size == CV_REFERENCE_SIDE && !opt.ref_spp;
   snprintf(committed, sizeof committed, "%s/tests/data/references", CV_SOURCE_ROOT);
   cv_ref_paths paths;
-  cv_error err = {0};
-  char buf[CV_ERROR_MESSAGE_MAX + 300];
   if (cv_ref_paths_init(&paths, CV_SOURCE_ROOT, opt.scenes_dir, use_committed ? committed : NULL,
                         opt.cache_dir, &err) ||
       mkdir_p(opt.out_dir, &err)) {

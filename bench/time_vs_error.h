@@ -63,6 +63,10 @@ void tve_results_free(tve_results *res);
 /* <dir>/time_vs_error.csv and <dir>/curves.csv. CV_EIO with err. */
 int tve_write_csv(const tve_results *res, const char *dir, cv_error *err);
 
+/* Reads back what tve_write_csv wrote (appending to res), for --replot.
+ * CV_EIO, CV_EPARSE (with the line), CV_ENOMEM. */
+int tve_read_csv(tve_results *res, const char *dir, cv_error *err);
+
 /* <dir>/error_vs_seconds.svg, <dir>/estimated_vs_true.svg and
  * <dir>/percentiles.svg. CV_EIO with err. */
 int tve_write_plots(const tve_results *res, const char *dir, cv_error *err);

@@ -1,5 +1,7 @@
 /* time_vs_error_out.c: bench/time_vs_error.c's results as CSV files and
  * SVG plots (time_vs_error.h). */
+#include "cv_goal.h"
+#include "reference_scenes.h"
 #include "svg_plot.h"
 #include "time_vs_error.h"
 
@@ -347,4 +349,105 @@ int tve_write_plots(const tve_results *res, const char *dir, cv_error *err) {
   if ((rc = plot_estimated_vs_true(res, path, err))) return rc;
   snprintf(path, sizeof path, "%s/percentiles.svg", dir);
   return plot_percentiles(res, path, err);
+}
+
+/* ---- reading the CSV back (--replot) ---- */
+
+/* Splits line at commas in place into at most max fields. */
+static int split(char *line, char **fields, int max) {
+  int n = 0;
+  line[strcspn(line, "\r\n")] = '\0';
+  for (char *p = line; n < max;) {
+    fields[n++] = p;
+    char *c = strchr(p, ',');
+    if (!c) break;
+    *c = '\0';
+    p = c + 1;
+  }
+  return n;
+}
+
+static double num(const char *s) { return *s ? strtod(s, NULL) : NAN; }
+
+/* Names from the file mapped to the static strings the rows hold: scenes
+ * from the reference table, stop reasons from cv_stop_reason_name. */
+static const char *static_scene(const char *name) {
+  const cv_ref_scene *rs = cv_ref_scene_find(name);
+  return rs ? rs->name : NULL;
+}
+
+static const char *static_stop(const char *name) {
+  for (int r = CV_STOP_RUNNING; r <= CV_STOP_CANCELLED; r++)
+    if (strcmp(cv_stop_reason_name((cv_stop_reason)r), name) == 0)
+      return cv_stop_reason_name((cv_stop_reason)r);
+  return "";
+}
+
+int tve_read_csv(tve_results *res, const char *dir, cv_error *err) {
+  char path[PATH_MAX], line[4096];
+  char *f[40];
+  if (snprintf(path, sizeof path, "%s/time_vs_error.csv", dir) >= (int)sizeof path)
+    return cv_error_set(err, CV_ELIMIT, dir, 0, "path too long");
+  FILE *in = fopen(path, "r");
+  if (!in) return cv_error_set(err, CV_EIO, path, 0, "cannot read: %s", strerror(errno));
+  int rc = CV_OK, lineno = 0;
+  while (rc == CV_OK && fgets(line, sizeof line, in)) {
+    if (++lineno == 1) continue;
+    if (split(line, f, 40) != 28 || !static_scene(f[1])) {
+      rc = cv_error_set(err, CV_EPARSE, path, lineno, "not a time_vs_error row");
+      break;
+    }
+    tve_row r;
+    memset(&r, 0, sizeof r);
+    r.kind = TVE_FIXED;
+    for (int k = 0; k < 4; k++)
+      if (strcmp(f[0], kind_names[k]) == 0) r.kind = (tve_kind)k;
+    r.scene = static_scene(f[1]);
+    r.size = atoi(f[2]);
+    r.goal = strcmp(f[3], "relmse") == 0 ? 0 : strcmp(f[3], "p95") == 0 ? 1 : -1;
+    r.goal_value = num(f[4]);
+    r.seed = strtoull(f[5], NULL, 10);
+    r.pass = atoi(f[6]);
+    r.spp = (uint32_t)strtoul(f[7], NULL, 10);
+    double *v[] = {&r.seconds,          &r.render_seconds,    &r.denoise_seconds,
+                   &r.estimate_seconds, &r.true_noisy_relmse, &r.true_noisy_p95,
+                   &r.true_relmse,      &r.true_p95,          &r.true_p95_raw,
+                   &r.est_noisy_relmse, &r.est_relmse,        &r.est_relmse_se,
+                   &r.est_p95,          &r.est_p95_se};
+    for (int k = 0; k < 14; k++) *v[k] = num(f[8 + k]);
+    r.met = *f[22] ? atoi(f[22]) : -1;
+    r.stop = static_stop(f[23]);
+    r.oracle_spp = num(f[24]);
+    r.oracle_seconds = num(f[25]);
+    r.spp_ratio = num(f[26]);
+    r.seconds_ratio = num(f[27]);
+    if (tve_add_row(res, &r)) rc = cv_error_set(err, CV_ENOMEM, path, lineno, "out of memory");
+  }
+  fclose(in);
+  if (rc) return rc;
+  snprintf(path, sizeof path, "%s/curves.csv", dir);
+  if (!(in = fopen(path, "r")))
+    return cv_error_set(err, CV_EIO, path, 0, "cannot read: %s", strerror(errno));
+  lineno = 0;
+  tve_curve c;
+  int k = 0;
+  while (rc == CV_OK && fgets(line, sizeof line, in)) {
+    if (++lineno == 1) continue;
+    if (split(line, f, 40) != 5 || !static_scene(f[0])) {
+      rc = cv_error_set(err, CV_EPARSE, path, lineno, "not a curves row");
+      break;
+    }
+    /* A curve's points are consecutive rows, TVE_CURVE_POINTS of them. */
+    c.scene = static_scene(f[0]);
+    c.spp = (uint32_t)strtoul(f[1], NULL, 10);
+    c.p[k] = num(f[2]);
+    c.est[k] = num(f[3]);
+    c.truth[k] = num(f[4]);
+    if (++k == TVE_CURVE_POINTS) {
+      k = 0;
+      if (tve_add_curve(res, &c)) rc = cv_error_set(err, CV_ENOMEM, path, lineno, "out of memory");
+    }
+  }
+  fclose(in);
+  return rc;
 }

@@ -126,6 +126,9 @@ endforeach
 py_tests = []
 # --- the farm: converged on loopback ---
 py_tests += [['test_http_limits', 'integration', 120]]
+# --- benchmarks: a smoke run of bench/time_vs_error (built by bench/,
+# found through CV_BUILD_DIR) ---
+py_tests += [['test_bench_time_vs_error', 'integration', 120]]
 
 foreach t : py_tests
   test(t[0], python3, args: [files(t[0] + '.py')], suite: t[1], env: test_env, timeout: t[2],
