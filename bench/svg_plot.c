@@ -118,8 +118,7 @@ static void tick_label(double v, cv_svg_scale scale, char *buf, size_t size) {
       snprintf(buf, size, "1e%d", e);
     else
       snprintf(buf, size, "%lde%d", m, e);
-  }
-  else
+  } else
     snprintf(buf, size, "%g", v);
 }
 
@@ -134,8 +133,7 @@ void cv_svg_axes_draw(cv_svg *s, const cv_svg_axes *ax) {
   int n = ticks(ax->xmin, ax->xmax, ax->xscale, t, 32);
   for (int i = 0; i < n; i++) {
     double x = px(ax, t[i]);
-    fprintf(f,
-            "<line x1=\"%.1f\" y1=\"%.1f\" x2=\"%.1f\" y2=\"%.1f\" stroke=\"#ddd\"/>\n", x,
+    fprintf(f, "<line x1=\"%.1f\" y1=\"%.1f\" x2=\"%.1f\" y2=\"%.1f\" stroke=\"#ddd\"/>\n", x,
             ax->top, x, ax->top + ax->height);
     tick_label(t[i], ax->xscale, buf, sizeof buf);
     cv_svg_text(s, x, ax->top + ax->height + 13, "middle", 10, buf);
@@ -143,8 +141,7 @@ void cv_svg_axes_draw(cv_svg *s, const cv_svg_axes *ax) {
   n = ticks(ax->ymin, ax->ymax, ax->yscale, t, 32);
   for (int i = 0; i < n; i++) {
     double y = py(ax, t[i]);
-    fprintf(f,
-            "<line x1=\"%.1f\" y1=\"%.1f\" x2=\"%.1f\" y2=\"%.1f\" stroke=\"#ddd\"/>\n",
+    fprintf(f, "<line x1=\"%.1f\" y1=\"%.1f\" x2=\"%.1f\" y2=\"%.1f\" stroke=\"#ddd\"/>\n",
             ax->left, y, ax->left + ax->width, y);
     tick_label(t[i], ax->yscale, buf, sizeof buf);
     cv_svg_text(s, ax->left - 4, y + 3, "end", 10, buf);
@@ -185,9 +182,8 @@ void cv_svg_line(cv_svg *s, const cv_svg_axes *ax, const double *x, const double
 
 static void marker(FILE *f, double x, double y, const char *color, int shape) {
   if (shape == 1)
-    fprintf(f,
-            "<path d=\"M%.1f %.1fl6 6m0 -6l-6 6\" stroke=\"%s\" stroke-width=\"1.5\"/>\n",
-            x - 3, y - 3, color);
+    fprintf(f, "<path d=\"M%.1f %.1fl6 6m0 -6l-6 6\" stroke=\"%s\" stroke-width=\"1.5\"/>\n", x - 3,
+            y - 3, color);
   else if (shape == 2)
     fprintf(f,
             "<rect x=\"%.1f\" y=\"%.1f\" width=\"6\" height=\"6\" fill=\"none\" stroke=\"%s\"/>\n",

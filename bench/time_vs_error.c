@@ -154,7 +154,8 @@ static int render_and_analyse(scene_ctx *c, cv_analysis *a, uint32_t spp, uint64
   double t0 = cv__monotonic_seconds();
   rc = cv_render_image(c->scene, &st, 0, spp, &m, NULL, NULL);
   *render_seconds = cv__monotonic_seconds() - t0;
-  if (rc == CV_OK) rc = cv_film_from_moments(film, &m, err);
+  if (rc == CV_OK)
+    rc = cv_film_from_moments(film, &m, err);
   else
     cv_error_set(err, rc, c->rs->name, 0, "render failed: %s", cv_strerror(rc));
   cv_moments_free(&m);
@@ -227,10 +228,11 @@ static int fixed_series(scene_ctx *c, const uint32_t *spps, int count, uint32_t 
         for (int k = 0; k < TVE_CURVE_POINTS; k++) cv.est[k] = NAN;
       if ((rc = tve_add_curve(c->res, &cv))) break;
     }
-    printf("  fixed %5u spp %7.2f s: noisy relMSE %.3e p95 %.3e | denoised relMSE %.3e "
-           "(est %.3e +- %.1e) p95 %.3e (est %.3e +- %.1e)\n",
-           r.spp, r.seconds, t.noisy_relmse, t.noisy_p95, t.relmse, r.est_relmse, r.est_relmse_se,
-           t.p95, r.est_p95, r.est_p95_se);
+    printf(
+        "  fixed %5u spp %7.2f s: noisy relMSE %.3e p95 %.3e | denoised relMSE %.3e "
+        "(est %.3e +- %.1e) p95 %.3e (est %.3e +- %.1e)\n",
+        r.spp, r.seconds, t.noisy_relmse, t.noisy_p95, t.relmse, r.est_relmse, r.est_relmse_se,
+        t.p95, r.est_p95, r.est_p95_se);
     fflush(stdout);
     cv_film_free(&film);
   }
@@ -289,8 +291,8 @@ static int goal_run(scene_ctx *c, int g, const cv_goal *goal, uint64_t seed, dou
     const cv_pass_record *h;
     size_t n = cv_pass_loop_history(loop, &h);
     const cv_pass_record *pr = &h[n - 1];
-    truths t = measure(cv_pass_loop_film(loop)->color, cv_pass_loop_denoised(loop), &c->ref,
-                       c->scratch);
+    truths t =
+        measure(cv_pass_loop_film(loop)->color, cv_pass_loop_denoised(loop), &c->ref, c->scratch);
     tve_row r = blank_row(TVE_PASS, c->rs->name, c->opt->size);
     r.goal = g;
     r.goal_value = goal->max;
@@ -320,11 +322,12 @@ static int goal_run(scene_ctx *c, int g, const cv_goal *goal, uint64_t seed, dou
     last.spp_ratio = (double)last.spp / ceil(oracle);
     last.seconds_ratio = last.seconds / oracle_seconds;
     rc = tve_add_row(c->res, &last);
-    printf("  goal %-6s seed %3llu: stop at %4u spp, %6.2f s (%s), true %.3e %s goal; "
-           "spp/oracle %.2f, s/oracle %.2f\n",
-           goal_names[g], (unsigned long long)seed, last.spp, last.seconds, last.stop,
-           g ? last.true_p95 : last.true_relmse, last.met ? "<=" : "> ", last.spp_ratio,
-           last.seconds_ratio);
+    printf(
+        "  goal %-6s seed %3llu: stop at %4u spp, %6.2f s (%s), true %.3e %s goal; "
+        "spp/oracle %.2f, s/oracle %.2f\n",
+        goal_names[g], (unsigned long long)seed, last.spp, last.seconds, last.stop,
+        g ? last.true_p95 : last.true_relmse, last.met ? "<=" : "> ", last.spp_ratio,
+        last.seconds_ratio);
     fflush(stdout);
   }
   if (rc == CV_ENOMEM) cv_error_set(err, rc, c->rs->name, 0, "out of memory");
@@ -410,7 +413,10 @@ static int run_scene(const options *opt, const cv_ref_paths *paths, const cv_ref
     if ((rc = tve_add_row(res, &r))) break;
     printf("  goal %-6s %.3e: oracle %.1f spp, check at %u spp: true %.3e (%s), %.2f s\n",
            goal_names[g], value, oracle, r.spp, g ? r.true_p95 : r.true_relmse,
-           r.met == 1 ? "met" : r.met == 0 ? "NOT met" : "n/a", r.oracle_seconds);
+           r.met == 1   ? "met"
+           : r.met == 0 ? "NOT met"
+                        : "n/a",
+           r.oracle_seconds);
     fflush(stdout);
     if (!isfinite(oracle)) continue;
     for (int s = 1; s <= opt->seeds && rc == CV_OK; s++)
@@ -439,9 +445,10 @@ static double median(double *v, size_t n) {
 
 /* A Markdown table: one line per scene x goal (what bench/README.md shows). */
 static void print_summary(const tve_results *res) {
-  printf("\n| scene | goal | oracle spp (check) | stop spp median | spp / oracle median "
-         "[range] | s / oracle median [range] | true <= goal |\n"
-         "|---|---|---|---|---|---|---|\n");
+  printf(
+      "\n| scene | goal | oracle spp (check) | stop spp median | spp / oracle median "
+      "[range] | s / oracle median [range] | true <= goal |\n"
+      "|---|---|---|---|---|---|---|\n");
   for (size_t i = 0; i < res->count; i++) {
     const tve_row *o = &res->rows[i];
     if (o->kind != TVE_ORACLE) continue;
@@ -459,8 +466,7 @@ static void print_summary(const tve_results *res) {
     char goal[64], check[64];
     snprintf(goal, sizeof goal, "%s <= %.3g", goal_names[o->goal], o->goal_value);
     if (isfinite(o->oracle_spp))
-      snprintf(check, sizeof check, "%.0f (%s)", o->oracle_spp,
-               o->met ? "met" : "not met");
+      snprintf(check, sizeof check, "%.0f (%s)", o->oracle_spp, o->met ? "met" : "not met");
     else
       snprintf(check, sizeof check, "not reached");
     if (!n) {
@@ -474,9 +480,9 @@ static void print_summary(const tve_results *res) {
       lo_t = fmin(lo_t, tr[k]);
       hi_t = fmax(hi_t, tr[k]);
     }
-    printf("| %s | %s | %s | %.0f | %.2f [%.2f, %.2f] | %.2f [%.2f, %.2f] | %zu/%zu |\n",
-           o->scene, goal, check, median(sp, n), median(sr, n), lo_s, hi_s, median(tr, n), lo_t,
-           hi_t, within, n);
+    printf("| %s | %s | %s | %.0f | %.2f [%.2f, %.2f] | %.2f [%.2f, %.2f] | %zu/%zu |\n", o->scene,
+           goal, check, median(sp, n), median(sr, n), lo_s, hi_s, median(tr, n), lo_t, hi_t, within,
+           n);
   }
 }
 
@@ -648,9 +654,8 @@ int main(int argc, char **argv) {
   strftime(date, sizeof date, "%Y-%m-%d %H:%M UTC", gmtime(&now));
   printf("converge time vs error, %s, %ld cores, %s build, load %.2f\n", date,
          sysconf(_SC_NPROCESSORS_ONLN), CV_BUILDTYPE, load_average());
-  printf("%dx%d, fixed spp %d..%u (seed %d), goal runs: %d seed(s) from %d, cap %u spp\n",
-         opt.size, opt.size, MIN_SPP, opt.max_spp, FIXED_SEED, opt.seeds, GOAL_SEED_BASE + 1,
-         opt.goal_cap);
+  printf("%dx%d, fixed spp %d..%u (seed %d), goal runs: %d seed(s) from %d, cap %u spp\n", opt.size,
+         opt.size, MIN_SPP, opt.max_spp, FIXED_SEED, opt.seeds, GOAL_SEED_BASE + 1, opt.goal_cap);
   fflush(stdout);
 
   tve_results res = {0};
@@ -674,9 +679,10 @@ int main(int argc, char **argv) {
     fprintf(stderr, "time_vs_error: %s\n", cv_error_format(&err, buf, sizeof buf));
     failed++;
   } else {
-    printf("\nwrote %s/{time_vs_error.csv,curves.csv,error_vs_seconds.svg,estimated_vs_true.svg,"
-           "percentiles.svg}\n",
-           opt.out_dir);
+    printf(
+        "\nwrote %s/{time_vs_error.csv,curves.csv,error_vs_seconds.svg,estimated_vs_true.svg,"
+        "percentiles.svg}\n",
+        opt.out_dir);
   }
   printf("%.0f s, load %.2f\n", cv__monotonic_seconds() - t0, load_average());
   tve_results_free(&res);

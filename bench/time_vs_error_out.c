@@ -78,21 +78,22 @@ int tve_write_csv(const tve_results *res, const char *dir, cv_error *err) {
   FILE *f;
   int rc = open_out(dir, "time_vs_error.csv", path, sizeof path, &f, err);
   if (rc) return rc;
-  fputs("kind,scene,size,goal,goal_value,seed,pass,spp,seconds,render_seconds,denoise_seconds,"
-        "estimate_seconds,true_noisy_relmse,true_noisy_p95,true_relmse,true_p95,true_p95_raw,"
-        "est_noisy_relmse,est_relmse,est_relmse_se,est_p95,est_p95_se,met,stop,oracle_spp,"
-        "oracle_seconds,spp_ratio,seconds_ratio\n",
-        f);
+  fputs(
+      "kind,scene,size,goal,goal_value,seed,pass,spp,seconds,render_seconds,denoise_seconds,"
+      "estimate_seconds,true_noisy_relmse,true_noisy_p95,true_relmse,true_p95,true_p95_raw,"
+      "est_noisy_relmse,est_relmse,est_relmse_se,est_p95,est_p95_se,met,stop,oracle_spp,"
+      "oracle_seconds,spp_ratio,seconds_ratio\n",
+      f);
   for (size_t i = 0; i < res->count; i++) {
     const tve_row *r = &res->rows[i];
     fprintf(f, "%s,%s,%d,%s", kind_names[r->kind], r->scene, r->size,
             r->goal >= 0 ? goal_names[r->goal] : "");
     put_num(f, r->goal_value);
     fprintf(f, ",%llu,%d,%u", (unsigned long long)r->seed, r->pass, r->spp);
-    const double v[] = {r->seconds,          r->render_seconds,  r->denoise_seconds,
+    const double v[] = {r->seconds,          r->render_seconds,    r->denoise_seconds,
                         r->estimate_seconds, r->true_noisy_relmse, r->true_noisy_p95,
-                        r->true_relmse,      r->true_p95,        r->true_p95_raw,
-                        r->est_noisy_relmse, r->est_relmse,      r->est_relmse_se,
+                        r->true_relmse,      r->true_p95,          r->true_p95_raw,
+                        r->est_noisy_relmse, r->est_relmse,        r->est_relmse_se,
                         r->est_p95,          r->est_p95_se};
     for (size_t k = 0; k < sizeof v / sizeof v[0]; k++) put_num(f, v[k]);
     if (r->met >= 0)

@@ -376,8 +376,8 @@ static int interleave(const cv_image *img, const char *const names[3], int non_n
  * CV_OK; CV_ENOTFOUND, err untouched, if absent or of another key (stored
  * key, or "" if none, in stored_key): not an error, the caller goes on to
  * the next place; another code, with err, if the file is broken. */
-static int reference_read(const char *path, const char *key, int width, int height,
-                          cv_reference *r, char stored_key[CV_REFERENCE_KEY_SIZE], cv_error *err) {
+static int reference_read(const char *path, const char *key, int width, int height, cv_reference *r,
+                          char stored_key[CV_REFERENCE_KEY_SIZE], cv_error *err) {
   memset(r, 0, sizeof *r);
   if (stored_key) stored_key[0] = '\0';
   if (access(path, F_OK) != 0) return CV_ENOTFOUND;
@@ -519,8 +519,7 @@ int cv_reference_get(const cv_ref_paths *p, const cv_ref_scene *rs, const cv_sce
     return rc;
   if (p->committed_dir[0]) {
     if ((rc = committed_path(p, rs, committed, sizeof committed, err))) return rc;
-    rc = reference_read(committed, key, settings->width, settings->height, out, committed_key,
-                        err);
+    rc = reference_read(committed, key, settings->width, settings->height, out, committed_key, err);
     if (rc != CV_ENOTFOUND) {
       out->origin = CV_REFERENCE_COMMITTED;
       return rc;

@@ -38,6 +38,7 @@
 #include "cv_render.h"
 #include "cv_test.h"
 #include "reference_scenes.h"
+#include "true_error.h"
 
 #include <math.h>
 #include <stdarg.h>
@@ -57,7 +58,7 @@
 
 #define SIDE CV_REFERENCE_SIDE
 #define NUM_SEEDS 3 /* seeds 1..NUM_SEEDS */
-#define REL_EPS 0.01
+#define REL_EPS CV_TRUE_REL_EPS
 #define CACHE_DIR "reference-cache" /* the working dir is the build's tests/ */
 #define MAX_FAILURES 512
 
@@ -160,41 +161,21 @@ static int compare_doubles(const void *a, const void *b) {
   return (x > y) - (x < y);
 }
 
-/* The p-quantile of sorted[0..n), linear between the closest ranks. */
-static double quantile(const double *sorted, size_t n, double p) {
-  double pos = p * (double)(n - 1);
-  size_t i = (size_t)pos;
-  if (i + 1 >= n) return sorted[n - 1];
-  double t = pos - (double)i;
-  return sorted[i] * (1.0 - t) + sorted[i + 1] * t;
-}
-
 typedef struct truth {
   double raw, corrected; /* mean RelSE, and with the reference's noise out */
   double p[NUM_PCT];
 } truth;
 
+/* The definitions of tests/true_error.h (shared with the benchmarks); the
+ * percentiles of the raw RelSE, as the header comment says. */
 static truth true_error(const float *x, const cv_reference *ref, double *scratch) {
   size_t n = (size_t)SIDE * SIDE * 3;
-  double sum = 0.0, noise = 0.0;
-  for (size_t i = 0; i < n; i++) {
-    double r = ref->mean[i], d = (double)x[i] - r, norm = r * r + REL_EPS;
-    scratch[i] = d * d / norm;
-    sum += scratch[i];
-    noise += (double)ref->variance[i] / norm;
-  }
-  qsort(scratch, n, sizeof *scratch, compare_doubles);
-  truth t = {sum / (double)n, (sum - noise) / (double)n, {0}};
-  for (int k = 0; k < NUM_PCT; k++) t.p[k] = quantile(scratch, n, pct[k]);
+  truth t = {0};
+  t.raw = cv_true_relse(x, ref, 0, scratch);
+  t.corrected = t.raw - cv_true_reference_noise(ref);
+  cv_true_sort(scratch, n);
+  for (int k = 0; k < NUM_PCT; k++) t.p[k] = cv_true_quantile(scratch, n, pct[k]);
   return t;
-}
-
-static double reference_noise(const cv_reference *ref) {
-  size_t n = (size_t)SIDE * SIDE * 3;
-  double noise = 0.0;
-  for (size_t i = 0; i < n; i++)
-    noise += (double)ref->variance[i] / ((double)ref->mean[i] * ref->mean[i] + REL_EPS);
-  return noise / (double)n;
 }
 
 /* ---- one scene ---- */
@@ -230,7 +211,7 @@ static int run_scene(const cv_ref_paths *paths, const cv_ref_scene *rs, double *
     return 0;
   }
   double t0 = cv__monotonic_seconds();
-  double ref_noise = reference_noise(&ref);
+  double ref_noise = cv_true_reference_noise(&ref);
   printf("%-26s reference: %u spp, %s, key %s, its own relMSE %.2e\n", rs->name, ref.spp,
          cv_reference_origin_name(ref.origin), ref.key, ref_noise);
 

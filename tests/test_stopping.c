@@ -14,6 +14,7 @@
 #include "cv_pass_loop.h"
 #include "cv_test.h"
 #include "reference_scenes.h"
+#include "true_error.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -22,7 +23,6 @@
 #include <time.h>
 
 #define SEEDS 10
-#define REL_EPS 0.01
 #define GOAL_FRACTION 0.7
 #define MAX_SPP 4096
 #define MAX_FAILURES 64
@@ -35,20 +35,15 @@ static int compare_doubles(const void *a, const void *b) {
   return (x > y) - (x < y);
 }
 
-/* True error of x (3/pixel) against the reference: the mean RelSE with the
- * reference's own noise taken out, or its p-quantile (p > 0). */
+/* True error of x (3/pixel) against the reference (tests/true_error.h):
+ * the mean RelSE with the reference's own noise taken out, or the
+ * p-quantile (p > 0) of the raw RelSE, as test_estimate_accuracy has it. */
 static double true_error(const float *x, const cv_reference *ref, double p, double *scratch) {
   size_t n = (size_t)ref->width * (size_t)ref->height * 3;
-  double sum = 0.0, noise = 0.0;
-  for (size_t i = 0; i < n; i++) {
-    double r = ref->mean[i], d = (double)x[i] - r, norm = r * r + REL_EPS;
-    scratch[i] = d * d / norm;
-    sum += scratch[i];
-    noise += (double)ref->variance[i] / norm;
-  }
-  if (p <= 0.0) return (sum - noise) / (double)n;
-  qsort(scratch, n, sizeof *scratch, compare_doubles);
-  return scratch[(size_t)(p * (double)(n - 1))];
+  double raw = cv_true_relse(x, ref, 0, scratch);
+  if (p <= 0.0) return raw - cv_true_reference_noise(ref);
+  cv_true_sort(scratch, n);
+  return cv_true_quantile(scratch, n, p);
 }
 
 /* One goal-driven render; the true error at its stop (in the goal's
