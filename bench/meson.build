@@ -49,7 +49,7 @@ run_target('bench-memory', command: [files('daemon_memory.sh'), meson.project_bu
 # reference scenes: fixed spp 16..4096, the oracle's spp for a relMSE and a
 # p95 goal, goal-driven runs (the pass loop of `converge render --goal`)
 # against it; CSV and SVG plots in bench-out/time-vs-error (see README.md;
-# all nine scenes with 5 seeds take an hour or more on 2 cores: the binary
+# all nine scenes with 5 seeds at 16..4096 spp take hours on 2 cores: the binary
 # takes --scene, --seeds, --max-spp, --size, --quick).
 time_vs_error_exe = executable('time_vs_error', 'time_vs_error.c', 'time_vs_error_out.c',
   'svg_plot.c',

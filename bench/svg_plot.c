@@ -95,7 +95,10 @@ static int ticks(double lo, double hi, cv_svg_scale scale, double *out, int max)
     /* Over two decades or fewer, 2x and 5x too: a decade alone would
      * leave a panel with two labels. */
     int fine = log10(hi / lo) <= 2.01;
-    for (double e = floor(log10(lo)); e <= ceil(log10(hi)) && n < max; e++)
+    /* Over many decades, every k-th, so the labels do not overlap. */
+    double step = ceil(log10(hi / lo) / 10.0);
+    if (step < 1) step = 1;
+    for (double e = floor(log10(lo)); e <= ceil(log10(hi)) && n < max; e += step)
       for (int m = 1; m <= 5 && n < max; m += fine ? (m == 1 ? 1 : 3) : 5) {
         double v = m * pow(10.0, e);
         if (v >= lo * (1 - 1e-9) && v <= hi * (1 + 1e-9)) out[n++] = v;

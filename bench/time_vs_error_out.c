@@ -327,6 +327,9 @@ static int plot_percentiles(const tve_results *res, const char *path, cv_error *
       cv_svg_range_add(&ax.ymin, &ax.ymax, c->est[k], ax.yscale);
       cv_svg_range_add(&ax.ymin, &ax.ymax, c->truth[k], ax.yscale);
     }
+    /* The low tail goes to 1e-30 and below (pixel-channels with almost no
+     * error): eight decades under the top show what matters. */
+    if (ax.ymin < ax.ymax * 1e-8) ax.ymin = ax.ymax * 1e-8;
     cv_svg_range_finish(&ax.ymin, &ax.ymax, ax.yscale);
     cv_svg_axes_draw(&s, &ax);
     cv_svg_line(&s, &ax, c->p, c->truth, TVE_CURVE_POINTS, "#000", 1);
