@@ -447,13 +447,13 @@ static double median(double *v, size_t n) {
 static void print_summary(const tve_results *res) {
   printf(
       "\n| scene | goal | oracle spp (check) | stop spp median | spp / oracle median "
-      "[range] | s / oracle median [range] | true <= goal |\n"
-      "|---|---|---|---|---|---|---|\n");
+      "[range] | s / oracle median [range] | true <= goal | stopped by the goal |\n"
+      "|---|---|---|---|---|---|---|---|\n");
   for (size_t i = 0; i < res->count; i++) {
     const tve_row *o = &res->rows[i];
     if (o->kind != TVE_ORACLE) continue;
     double sr[256], tr[256], sp[256];
-    size_t n = 0, within = 0;
+    size_t n = 0, within = 0, by_goal = 0;
     for (size_t j = 0; j < res->count && n < 256; j++) {
       const tve_row *r = &res->rows[j];
       if (r->kind != TVE_STOP || r->goal != o->goal || strcmp(r->scene, o->scene) != 0) continue;
@@ -461,6 +461,7 @@ static void print_summary(const tve_results *res) {
       tr[n] = r->seconds_ratio;
       sp[n] = r->spp;
       within += r->met == 1;
+      by_goal += strcmp(r->stop, cv_stop_reason_name(CV_STOP_GOAL_MET)) == 0;
       n++;
     }
     char goal[64], check[64];
@@ -470,7 +471,7 @@ static void print_summary(const tve_results *res) {
     else
       snprintf(check, sizeof check, "not reached");
     if (!n) {
-      printf("| %s | %s | %s | - | - | - | - |\n", o->scene, goal, check);
+      printf("| %s | %s | %s | - | - | - | - | - |\n", o->scene, goal, check);
       continue;
     }
     double lo_s = sr[0], hi_s = sr[0], lo_t = tr[0], hi_t = tr[0];
@@ -480,9 +481,9 @@ static void print_summary(const tve_results *res) {
       lo_t = fmin(lo_t, tr[k]);
       hi_t = fmax(hi_t, tr[k]);
     }
-    printf("| %s | %s | %s | %.0f | %.2f [%.2f, %.2f] | %.2f [%.2f, %.2f] | %zu/%zu |\n", o->scene,
-           goal, check, median(sp, n), median(sr, n), lo_s, hi_s, median(tr, n), lo_t, hi_t, within,
-           n);
+    printf("| %s | %s | %s | %.0f | %.2f [%.2f, %.2f] | %.2f [%.2f, %.2f] | %zu/%zu | %zu/%zu |\n",
+           o->scene, goal, check, median(sp, n), median(sr, n), lo_s, hi_s, median(tr, n), lo_t,
+           hi_t, within, n, by_goal, n);
   }
 }
 
