@@ -21,7 +21,7 @@ fixtures_dep = declare_dependency(link_with: fixtures_lib)
 # The nine reference scenes and their high-spp references
 # (reference_scenes.h): the accuracy tests and bench/bench_denoise.c share
 # them, so the dependency is declared here, before bench/ is read.
-reference_scenes_lib = static_library('cv_reference_scenes', 'reference_scenes.c',
+reference_scenes_lib = static_library('cv_reference_scenes', 'reference_scenes.c', 'true_error.c',
   dependencies: [render_dep, image_dep])
 reference_scenes_dep = declare_dependency(link_with: reference_scenes_lib,
   include_directories: include_directories('.'), dependencies: [render_dep, image_dep])
@@ -138,6 +138,9 @@ endforeach
 py_tests = []
 # --- the farm: converged on loopback ---
 py_tests += [['test_http_limits', 'integration', 120]]
+# --- benchmarks: a smoke run of bench/time_vs_error (built by bench/,
+# found through CV_BUILD_DIR) ---
+py_tests += [['test_bench_time_vs_error', 'integration', 120]]
 
 foreach t : py_tests
   test(t[0], python3, args: [files(t[0] + '.py')], suite: t[1], env: test_env, timeout: t[2],
