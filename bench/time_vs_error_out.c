@@ -1,5 +1,6 @@
 /* time_vs_error_out.c: bench/time_vs_error.c's results as CSV files and
  * SVG plots (time_vs_error.h). */
+#include "cv_array.h"
 #include "cv_goal.h"
 #include "reference_scenes.h"
 #include "svg_plot.h"
@@ -15,25 +16,16 @@
 /* ---- the results ---- */
 
 int tve_add_row(tve_results *res, const tve_row *r) {
-  if (res->count == res->cap) {
-    size_t cap = res->cap ? 2 * res->cap : 256;
-    tve_row *rows = realloc(res->rows, cap * sizeof *rows);
-    if (!rows) return CV_ENOMEM;
-    res->rows = rows;
-    res->cap = cap;
-  }
+  int rc = cv_array_reserve((void **)&res->rows, &res->cap, res->count + 1, sizeof *res->rows);
+  if (rc) return rc;
   res->rows[res->count++] = *r;
   return CV_OK;
 }
 
 int tve_add_curve(tve_results *res, const tve_curve *c) {
-  if (res->num_curves == res->cap_curves) {
-    size_t cap = res->cap_curves ? 2 * res->cap_curves : 16;
-    tve_curve *curves = realloc(res->curves, cap * sizeof *curves);
-    if (!curves) return CV_ENOMEM;
-    res->curves = curves;
-    res->cap_curves = cap;
-  }
+  int rc = cv_array_reserve((void **)&res->curves, &res->cap_curves, res->num_curves + 1,
+                            sizeof *res->curves);
+  if (rc) return rc;
   res->curves[res->num_curves++] = *c;
   return CV_OK;
 }
