@@ -160,8 +160,22 @@ int cv__render_process_render(cv__render_process *p, const cv_msg_unit_assign *a
   memset(&rq, 0, sizeof rq);
   rq.unit = *a;
   rq.options = *o;
+  /* A child that died between units (killed from outside) refuses the
+   * request itself: that is not this unit's doing, so it goes to a new
+   * child. Only a death after the unit was taken counts against it. */
+  if (write_all(p->fd, &rq, sizeof rq) != 0) {
+    char why[96];
+    reap(p, 1, why, sizeof why);
+    cv__log("the renderer process had ended between units (%s); starting a new one", why);
+    if (spawn(p) != 0 || write_all(p->fd, &rq, sizeof rq) != 0) {
+      reap(p, 1, NULL, 0);
+      snprintf(message, message_size, "unit %llu: cannot start the renderer process: %s", id,
+               strerror(errno));
+      return CV_EINTERNAL;
+    }
+  }
   reply rp;
-  if (write_all(p->fd, &rq, sizeof rq) == 0 && read_all(p->fd, &rp, sizeof rp) == 0) {
+  if (read_all(p->fd, &rp, sizeof rp) == 0) {
     rp.message[sizeof rp.message - 1] = '\0';
     if (rp.rc == CV_OK && rp.pixel_bytes != tile_bytes(a)) {
       snprintf(message, message_size, "unit %llu: the renderer process sent %u bytes, not %zu", id,
