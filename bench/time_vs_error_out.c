@@ -162,19 +162,29 @@ static double metric(const tve_row *r, int goal, int noisy) {
 /* Plot 1: per scene and metric, true error against wall seconds: the
  * fixed series noisy and denoised, the goal, the oracle's check and the
  * goal-driven runs' stops. */
+/* Room for one x and one y per row of res, the most any plot draws in one
+ * series. Returns 0 or CV_ENOMEM (then both are NULL). */
+static int point_buffers(const tve_results *res, double **x, double **y) {
+  size_t cap = res->count ? res->count : 1;
+  *x = malloc(cap * sizeof **x);
+  *y = malloc(cap * sizeof **y);
+  if (*x && *y) return CV_OK;
+  free(*x);
+  free(*y);
+  *x = *y = NULL;
+  return CV_ENOMEM;
+}
+
 static int plot_error_vs_seconds(const tve_results *res, const char *path, cv_error *err) {
   const char *scenes[MAX_SCENES];
   size_t ns = scene_list(res, scenes);
   cv_svg s;
   int rc = cv_svg_begin(&s, path, 2 * CELL_W, (int)(ns ? ns : 1) * CELL_H, err);
   if (rc) return rc;
-  size_t cap = res->count ? res->count : 1;
-  double *x = malloc(cap * sizeof *x), *y = malloc(cap * sizeof *y);
-  if (!x || !y) {
-    free(x);
-    free(y);
+  double *x, *y;
+  if ((rc = point_buffers(res, &x, &y))) {
     cv_svg_end(&s, err);
-    return cv_error_set(err, CV_ENOMEM, path, 0, "out of memory");
+    return cv_error_set(err, rc, path, 0, "out of memory");
   }
   for (size_t si = 0; si < ns; si++)
     for (int g = 0; g < 2; g++) {
@@ -252,13 +262,10 @@ static int plot_estimated_vs_true(const tve_results *res, const char *path, cv_e
   cv_svg s;
   int rc = cv_svg_begin(&s, path, 2 * CELL_W, CELL_H + 20, err);
   if (rc) return rc;
-  size_t cap = res->count ? res->count : 1;
-  double *x = malloc(cap * sizeof *x), *y = malloc(cap * sizeof *y);
-  if (!x || !y) {
-    free(x);
-    free(y);
+  double *x, *y;
+  if ((rc = point_buffers(res, &x, &y))) {
     cv_svg_end(&s, err);
-    return cv_error_set(err, CV_ENOMEM, path, 0, "out of memory");
+    return cv_error_set(err, rc, path, 0, "out of memory");
   }
   for (int g = 0; g < 2; g++) {
     cv_svg_axes ax = cell(g, 0);

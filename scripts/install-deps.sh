@@ -10,7 +10,8 @@ build_packages=(
   libsqlite3-dev libpng-dev libjpeg-dev libsodium-dev
 )
 # External readers the tests check our EXR files with.
-test_packages=(openexr openimageio-tools curl)
+# pgrep (procps): test_hostile.sh finds a worker's renderer process.
+test_packages=(openexr openimageio-tools curl procps)
 # Reference renderers the benchmark races against.
 bench_packages=(embree-tools blender bc)
 

@@ -15,6 +15,7 @@ test_env.set('ASAN_OPTIONS', 'detect_leaks=1:abort_on_error=0')
 
 # Small scenes built in code (spheres, planes) for the renderer tests.
 fixtures_lib = static_library('cv_test_fixtures', 'scene_fixtures.c', 'test_util.c',
+  'wire_equal.c',
   include_directories: test_inc, dependencies: [render_dep])
 fixtures_dep = declare_dependency(link_with: fixtures_lib)
 

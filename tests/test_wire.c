@@ -7,6 +7,7 @@
 #include "cv_test.h"
 #include "cv_crc32c.h"
 #include "cv_wire.h"
+#include "wire_equal.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -119,34 +120,6 @@ static cv_wire_msg sample(uint32_t type) {
   return m;
 }
 
-/* Field-by-field equality of two messages of the same type. */
-static int same(const cv_wire_msg *a, const cv_wire_msg *b) {
-  if (a->type != b->type) return 0;
-  switch (a->type) {
-    case CV_MSG_UNIT_RESULT: {
-      const cv_msg_unit_result *x = &a->u.result, *y = &b->u.result;
-      return x->unit_id == y->unit_id && x->x0 == y->x0 && x->y0 == y->y0 &&
-             x->tile_w == y->tile_w && x->tile_h == y->tile_h && x->spp_begin == y->spp_begin &&
-             x->spp_end == y->spp_end && x->seconds == y->seconds &&
-             memcmp(x->pixels, y->pixels, (size_t)x->tile_w * x->tile_h * CV_WIRE_PIXEL_BYTES) == 0;
-    }
-    case CV_MSG_SCENE_CHUNK: {
-      const cv_msg_scene_chunk *x = &a->u.chunk, *y = &b->u.chunk;
-      return memcmp(x->hash, y->hash, CV_WIRE_HASH_BYTES) == 0 && x->total == y->total &&
-             x->offset == y->offset && x->length == y->length &&
-             memcmp(x->data, y->data, x->length) == 0;
-    }
-    case CV_MSG_HEARTBEAT:
-      return a->u.heartbeat.count == b->u.heartbeat.count &&
-             memcmp(a->u.heartbeat.unit_ids, b->u.heartbeat.unit_ids,
-                    a->u.heartbeat.count * sizeof(uint64_t)) == 0;
-    default:
-      /* Every other body is plain data, zero-padded by sample() and by the
-       * decoder alike. */
-      return memcmp(&a->u, &b->u, sizeof a->u) == 0;
-  }
-}
-
 /* Feeds bytes to a reader `step` bytes at a time, decodes the one frame
  * into out and compares it with expect while the frame (which out borrows
  * from) is alive: 0 if equal, -102 if not. */
@@ -163,7 +136,7 @@ static int read_one(const unsigned char *bytes, size_t len, size_t step, const c
   }
   if (rc == 1) {
     rc = at == len ? cv_wire_decode(r.header.type, r.payload, r.payload_len, out, err) : -100;
-    if (rc == 0 && !same(expect, out)) rc = -102;
+    if (rc == 0 && !cv_test_wire_equal(expect, out)) rc = -102;
   } else if (rc == 0) {
     rc = -101; /* incomplete */
   }

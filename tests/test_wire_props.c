@@ -9,6 +9,7 @@
  * range), and packing the unpacked buffer gives the same bytes. */
 #include "cv_test.h"
 #include "cv_wire.h"
+#include "wire_equal.h"
 
 #include <float.h>
 #include <math.h>
@@ -152,32 +153,6 @@ static cv_wire_msg random_msg(uint32_t type) {
   return m;
 }
 
-/* Field-by-field equality (borrowed pixel and chunk bytes by content). */
-static int same(const cv_wire_msg *a, const cv_wire_msg *b) {
-  if (a->type != b->type) return 0;
-  switch (a->type) {
-    case CV_MSG_UNIT_RESULT: {
-      const cv_msg_unit_result *x = &a->u.result, *y = &b->u.result;
-      return x->unit_id == y->unit_id && x->x0 == y->x0 && x->y0 == y->y0 &&
-             x->tile_w == y->tile_w && x->tile_h == y->tile_h && x->spp_begin == y->spp_begin &&
-             x->spp_end == y->spp_end && x->seconds == y->seconds &&
-             memcmp(x->pixels, y->pixels, (size_t)x->tile_w * x->tile_h * CV_WIRE_PIXEL_BYTES) == 0;
-    }
-    case CV_MSG_SCENE_CHUNK: {
-      const cv_msg_scene_chunk *x = &a->u.chunk, *y = &b->u.chunk;
-      return memcmp(x->hash, y->hash, CV_WIRE_HASH_BYTES) == 0 && x->total == y->total &&
-             x->offset == y->offset && x->length == y->length &&
-             memcmp(x->data, y->data, x->length) == 0;
-    }
-    case CV_MSG_HEARTBEAT:
-      return a->u.heartbeat.count == b->u.heartbeat.count &&
-             memcmp(a->u.heartbeat.unit_ids, b->u.heartbeat.unit_ids,
-                    a->u.heartbeat.count * sizeof(uint64_t)) == 0;
-    default:
-      return memcmp(&a->u, &b->u, sizeof a->u) == 0;
-  }
-}
-
 static void test_messages(void) {
   enum { CASES = 20000 };
   static cv_wire_msg m, back, again_msg;
@@ -208,7 +183,8 @@ static void test_messages(void) {
     memset(&back, 0xAB, sizeof back);
     if (cv_wire_decode(r.header.type, r.payload, r.payload_len, &back, &err))
       CV_FAIL("case %d (%s): decode: %s", t, cv_wire_type_name(type), err.message);
-    if (!same(&m, &back)) CV_FAIL("case %d (%s): decoded differently", t, cv_wire_type_name(type));
+    if (!cv_test_wire_equal(&m, &back))
+      CV_FAIL("case %d (%s): decoded differently", t, cv_wire_type_name(type));
     again.len = 0;
     again_msg = back;
     ASSERT_OK(cv_wire_encode(&again_msg, &again, &err));

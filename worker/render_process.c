@@ -3,6 +3,8 @@
  * it dies) and the child's (load the scene, render, reply). */
 #include "render_process.h"
 
+#include "cv_monotonic.h"
+
 #include <errno.h>
 #include <fcntl.h>
 #include <signal.h>
@@ -13,7 +15,6 @@
 #include <sys/prctl.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
-#include <time.h>
 #include <unistd.h>
 
 /* What crosses the socket pair: the same binary on both ends, so plain
@@ -221,15 +222,6 @@ static int cancel_cb(void *user, uint64_t done, uint64_t total) {
   return atomic_load(child_cancel);
 }
 
-/* The render's own clock, finer than cv__now_ms: the session sizes the
- * units it holds from these times, and a unit of under a millisecond would
- * read as 0 s in milliseconds. */
-static double now_seconds(void) {
-  struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return (double)ts.tv_sec + (double)ts.tv_nsec * 1e-9;
-}
-
 /* Loads a's scene (kept in loaded between units) and renders a into
  * *pixels (new), or fills rp with the failure. */
 static void render_unit(cv__loaded_scene *loaded, const char *cache_dir, int threads,
@@ -276,9 +268,11 @@ static void render_unit(cv__loaded_scene *loaded, const char *cache_dir, int thr
     snprintf(rp->message, sizeof rp->message, "unit %llu: no memory for the tile", id);
     return;
   }
-  double start = now_seconds();
+  /* Seconds, finer than cv__now_ms: the session sizes the units it holds
+   * from these times, and a unit can take under a millisecond. */
+  double start = cv__monotonic_seconds();
   rc = cv_render_image(scene, &s, a->spp_begin, a->spp_end, &m, cancel_cb, NULL);
-  rp->seconds = (float)(now_seconds() - start);
+  rp->seconds = (float)(cv__monotonic_seconds() - start);
   if (rc == CV_OK) {
     *pixels = malloc(tile_bytes(a));
     if (*pixels)
