@@ -10,7 +10,8 @@
 #   SCENE     only these (names as in tests/reference_scenes.c)
 # environment: BUILD (a release build dir, default build/; configured if
 # missing), CV_SCENES (default scenes/ of the project).
-# All cores; about 5-10 minutes for all nine on 2 idle cores.
+# All cores; about 5-10 minutes for the nine real scenes on 2 idle cores, and
+# about 10 more for gap-room (16384 spp).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$PWD

@@ -83,6 +83,8 @@ c_tests += [['test_ncx2', 'unit', [], 60]]
 c_tests += [['test_estimate', 'unit', [], 120]]
 # Fireflies of 1e8 and 1e12 through moments, every denoiser and the estimator.
 c_tests += [['test_fireflies', 'stress', [], 60]]
+# Which zero variances the analysis trusts (daemon/analysis/variance_trust.h).
+c_tests += [['test_variance_trust', 'unit', [], 60]]
 # 1x1, 1x10000, 10000x1 films through every denoiser and the estimator.
 c_tests += [['test_image_sizes', 'stress', [], 60]]
 c_tests += [['test_goal', 'unit', [], 30]]
@@ -92,6 +94,9 @@ c_tests += [['test_pass_loop', 'unit', [], 120]]
 # (scripts/test-estimator-accuracy.sh runs them).
 c_tests += [['test_estimate_accuracy', 'estimator-accuracy', [reference_scenes_dep], 1500]]
 c_tests += [['test_stopping', 'estimator-accuracy', [reference_scenes_dep], 3000]]
+# A room lit through a gap: zero variances that are not exact (issue 13), in
+# the default run, against its committed reference.
+c_tests += [['test_gap_room', 'stress', [reference_scenes_dep], 300]]
 
 # --- image files (image/) ---
 c_tests += [['test_exr_file', 'unit', [], 30]]

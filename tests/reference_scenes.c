@@ -72,6 +72,9 @@ static const cv_ref_scene scenes[] = {
     {"lights-punctual-lamp", "lights-punctual-lamp/glTF/LightsPunctualLamp.gltf", 0, 0, OWN_VIEW, 0.0f, 8192, 0},
     {"metal-rough-spheres", "metal-rough-spheres/MetalRoughSpheresNoTextures.glb", 0, 0, OWN_VIEW, 0.0f, 8192, 0},
     {"stanford-bunny", "stanford-bunny/stanford-bunny.obj", 0, 0, OWN_VIEW, 0.0f, 8192, 0},
+    /* Ours (scenes/gap-room): lit only through a ceiling gap, so most pixels
+     * are still 0 at 64 spp; 16384 spp because its paths find light rarely. */
+    {"gap-room", "gap-room/gap-room.gltf", 0, 0, OWN_VIEW, 0.0f, 16384, 0},
 };
 // clang-format on
 enum { NUM_SCENES = sizeof scenes / sizeof scenes[0] };
@@ -554,6 +557,11 @@ int cv_reference_get(const cv_ref_paths *p, const cv_ref_scene *rs, const cv_sce
             "scripts/update-references.sh to commit fresh ones) ***\n",
             rs->name, why, rs->ref_spp, cached);
   }
+  if (p->never_render)
+    return cv_error_set(err, CV_ENOTFOUND, committed[0] ? committed : cached, 0,
+                        "no fresh reference for %s of key %s (not rendering one here: run "
+                        "scripts/update-references.sh %s and commit it)",
+                        rs->name, key, rs->name);
   if ((rc = mkdir_p(p->cache_dir, err))) return rc;
   double seconds = 0.0;
   if ((rc = reference_render(rs, scene, settings, cached, key, &seconds, err))) return rc;

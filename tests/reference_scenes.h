@@ -1,4 +1,4 @@
-/* reference_scenes.h: the nine reference scenes and their high-spp
+/* reference_scenes.h: the ten reference scenes and their high-spp
  * references, shared by the accuracy tests (tests/test_estimate_accuracy.c,
  * tests/test_stopping.c) and the denoiser benchmark (bench/bench_denoise.c),
  * so both measure against the same images: one scene table (file, camera,
@@ -64,6 +64,10 @@ typedef struct cv_ref_paths {
   char scenes_dir[CV_REFERENCE_PATH_MAX];    /* the scene files */
   char committed_dir[CV_REFERENCE_PATH_MAX]; /* tests/data/references, or "" */
   char cache_dir[CV_REFERENCE_PATH_MAX];     /* created when a reference is rendered */
+  /* 1: a reference that is neither committed-fresh nor cached is an error
+   * (CV_ENOTFOUND, saying how to update it) instead of a long render; the
+   * default test run sets it, so a stale reference fails in a second. */
+  int never_render;
 } cv_ref_paths;
 
 /* Fills p. scenes_dir NULL or "": <source_root>/scenes; committed_dir NULL:

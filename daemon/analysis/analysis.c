@@ -2,6 +2,7 @@
 #include "cv_analysis.h"
 
 #include "cv_monotonic.h"
+#include "variance_trust.h"
 
 #include <stdlib.h>
 #include <string.h>
@@ -10,7 +11,8 @@ struct cv_analysis {
   cv_denoiser *denoiser;
   cv_estimator *estimator;
   float *denoised;
-  size_t pixels;
+  float *variance; /* the film's, untrusted zeros replaced (variance_trust.h) */
+  size_t pixels, untrusted_zeros;
   int have_run;
   double denoise_seconds, estimate_seconds;
 };
@@ -47,14 +49,27 @@ int cv_analysis_run(cv_analysis *a, const cv_film *film, cv_error *err) {
   size_t pixels = cv_film_pixels(film);
   if (pixels != a->pixels) {
     free(a->denoised);
+    free(a->variance);
     a->pixels = 0;
     a->denoised = malloc(3 * pixels * sizeof *a->denoised);
-    if (!a->denoised)
+    a->variance = malloc(3 * pixels * sizeof *a->variance);
+    if (!a->denoised || !a->variance)
       return cv_error_set(err, CV_ENOMEM, NULL, 0, "analysis: no memory for %dx%d pixels",
                           film->width, film->height);
     a->pixels = pixels;
   }
   double t0 = cv__monotonic_seconds();
+  /* The denoiser and the estimator both see the variance with its
+   * untrusted zeros replaced: one film, so the probes perturb exactly
+   * what the denoiser was told the noise is. */
+  if (!film->variance)
+    return cv_error_set(err, CV_EINVAL, NULL, 0, "analysis: the film has no variance");
+  if (cv__variance_trust(film, a->variance, &a->untrusted_zeros))
+    return cv_error_set(err, CV_ENOMEM, NULL, 0, "analysis: no memory for %dx%d pixels",
+                        film->width, film->height);
+  cv_film trusted = *film;
+  trusted.variance = a->variance;
+  film = &trusted;
   cv_denoise_guides g = cv_denoise_guides_of_film(film);
   int rc = cv_denoiser_commit(a->denoiser, &g, err);
   if (rc == CV_OK) {
@@ -82,11 +97,15 @@ const char *cv_analysis_denoiser_name(const cv_analysis *a) {
 }
 double cv_analysis_denoise_seconds(const cv_analysis *a) { return a ? a->denoise_seconds : 0.0; }
 double cv_analysis_estimate_seconds(const cv_analysis *a) { return a ? a->estimate_seconds : 0.0; }
+size_t cv_analysis_untrusted_zeros(const cv_analysis *a) {
+  return a && a->have_run ? a->untrusted_zeros : 0;
+}
 
 void cv_analysis_release(cv_analysis *a) {
   if (!a) return;
   cv_denoiser_release(a->denoiser);
   cv_estimator_release(a->estimator);
   free(a->denoised);
+  free(a->variance);
   free(a);
 }

@@ -13,6 +13,8 @@
 #include "cv_estimate.h"
 #include "cv_film.h"
 
+#include <stddef.h>
+
 typedef struct cv_analysis cv_analysis;
 
 /* A new analysis with the named denoiser (NULL = the default) on `threads`
@@ -24,7 +26,10 @@ int cv_analysis_new(const char *denoiser, int threads, cv_analysis **out, cv_err
 int cv_analysis_set_param(cv_analysis *a, const char *name, double value, cv_error *err);
 
 /* Commits the film's guides, denoises its colour and estimates the error.
- * The film is borrowed for the call. Returns 0, CV_EINVAL, CV_ENOMEM. */
+ * Both see the film's variance with the zero entries it cannot trust
+ * (samples all equal by luck, not by construction) given their
+ * neighbourhood's variance (variance_trust.h). The film is borrowed for
+ * the call. Returns 0, CV_EINVAL, CV_ENOMEM. */
 int cv_analysis_run(cv_analysis *a, const cv_film *film, cv_error *err);
 
 /* The last run's denoised colour (3 floats/pixel, borrowed until the next
@@ -34,6 +39,8 @@ const cv_estimator *cv_analysis_estimator(const cv_analysis *a);
 const char *cv_analysis_denoiser_name(const cv_analysis *a);
 double cv_analysis_denoise_seconds(const cv_analysis *a);
 double cv_analysis_estimate_seconds(const cv_analysis *a);
+/* Pixel-channels of the last run whose zero variance was not trusted. */
+size_t cv_analysis_untrusted_zeros(const cv_analysis *a);
 
 void cv_analysis_release(cv_analysis *a);
 

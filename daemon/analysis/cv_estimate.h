@@ -43,7 +43,10 @@ int cv_estimator_set_param(cv_estimator *e, const char *name, double value, cv_e
 
 /* Estimates the error of `denoised` = D(film->color) (3 floats/pixel,
  * borrowed for the call). d must be committed with the film's guides
- * (cv_denoise_guides_of_film); it is executed `probes` more times. Returns
+ * (cv_denoise_guides_of_film); it is executed `probes` more times. A zero
+ * variance (over two or more samples) is taken as exact: cv_analysis_run
+ * passes a film whose untrusted zeros are replaced (variance_trust.h).
+ * Returns
  * 0, CV_EINVAL (sizes, a non-finite input) or CV_ENOMEM; on failure the
  * previous results are gone. */
 int cv_estimator_run(cv_estimator *e, const cv_film *film, cv_denoiser *d, const float *denoised,

@@ -286,10 +286,13 @@ static void relative_entries(cv_estimator *e, const cv_film *film, const float *
       double norm = (diff2 > t2 * v ? y * y : d * d) + eps;
       double sure = diff2 - v + 2.0 * vdiv;
       if (v == 0.0 && spp != 1) {
-        /* No variance over two or more samples: y is the converged value
-         * (empty background, a constant environment), so d's error is
-         * known exactly, and it stays out of the blocks, whose variance it
-         * would otherwise be filtered into. */
+        /* No variance over two or more samples, and the caller trusts it
+         * (cv_analysis gives the zeros it cannot trust their
+         * neighbourhood's variance first: variance_trust.h): y is the
+         * converged value (empty background, a constant environment, a
+         * channel the surface does not reflect), so d's error is known
+         * exactly, and it stays out of the blocks, whose variance it would
+         * otherwise be filtered into. */
         e->rel_sure[j] = diff2 / (y * y + eps);
         e->rel_var[j] = 0.0;
         e->outlier[j] = ENTRY_EXACT;

@@ -24,7 +24,7 @@ ncx2_dep = declare_dependency(link_with: ncx2_lib, include_directories: analysis
 # a denoiser, the kd-tree, the chi-squared model.
 # The pass loop (goal, plan, analyse, decide) and its JSON report sit on top.
 estimate_lib = static_library('cv_estimate', 'estimate.c', 'kdtree.c', 'analysis.c',
-  'goal.c', 'pass_loop.c', 'report.c',
+  'variance_trust.c', 'goal.c', 'pass_loop.c', 'report.c',
   include_directories: analysis_inc,
   dependencies: [denoise_dep, ncx2_dep, jansson_dep, m_dep])
 estimate_dep = declare_dependency(link_with: estimate_lib, include_directories: analysis_inc,

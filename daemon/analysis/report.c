@@ -87,5 +87,11 @@ json_t *cv_report_job(const cv_pass_loop *loop) {
   json_object_set_new(o, "passes", passes);
   json_t *est = n ? cv_report_estimate(cv_analysis_estimator(cv_pass_loop_analysis(loop))) : NULL;
   json_object_set_new(o, "estimate", est ? est : json_null());
+  /* How many pixel-channels of the last pass had a zero variance the
+   * analysis did not believe (variance_trust.h): a user seeing most of an
+   * image here knows its light is still being found. */
+  json_object_set_new(
+      o, "untrusted_zero_variance",
+      json_integer((json_int_t)cv_analysis_untrusted_zeros(cv_pass_loop_analysis(loop))));
   return o;
 }
