@@ -139,6 +139,8 @@ endforeach
 py_tests = []
 # --- the farm: converged on loopback ---
 py_tests += [['test_http_limits', 'integration', 120]]
+# NaN and Inf from a real worker (its test hook): counted, never merged.
+py_tests += [['test_worker_nonfinite', 'integration', 120]]
 # --- benchmarks: a smoke run of bench/time_vs_error (built by bench/,
 # found through CV_BUILD_DIR) ---
 py_tests += [['test_bench_time_vs_error', 'integration', 120]]

@@ -16,5 +16,5 @@ worker_process_inc_dep = declare_dependency(include_directories: worker_inc)
 # The converge-worker program: connects to the coordinator, renders units.
 worker_exe = executable('converge-worker',
   'worker_main.c', 'session.c', 'render_thread.c', 'render_process.c', 'worker_link.c',
-  'scene_cache.c',
+  'scene_cache.c', 'fault_inject.c',
   dependencies: [render_dep, inflight_dep, auth_dep, jansson_dep, threads_dep], install: true)

@@ -4,6 +4,7 @@
 #include "render_process.h"
 
 #include "cv_monotonic.h"
+#include "fault_inject.h"
 
 #include <errno.h>
 #include <fcntl.h>
@@ -22,6 +23,7 @@
 typedef struct request {
   cv_msg_unit_assign unit;
   cv__unit_options options;
+  int32_t inject_nonfinite; /* the test hook's N (fault_inject.h), 0: off */
 } request;
 
 typedef struct reply {
@@ -62,11 +64,13 @@ static size_t tile_bytes(const cv_msg_unit_assign *a) {
 
 /* ---- the parent's side ---- */
 
-int cv__render_process_init(cv__render_process *p, const char *cache_dir, int threads) {
+int cv__render_process_init(cv__render_process *p, const char *cache_dir, int threads,
+                            int inject_nonfinite) {
   memset(p, 0, sizeof *p);
   p->fd = -1;
   p->cache_dir = cache_dir;
   p->threads = threads;
+  p->inject_nonfinite = inject_nonfinite;
   long page = sysconf(_SC_PAGESIZE);
   p->cancel_fd = memfd_create("converge-render-cancel", MFD_CLOEXEC);
   if (p->cancel_fd < 0) return -1;
@@ -161,6 +165,7 @@ int cv__render_process_render(cv__render_process *p, const cv_msg_unit_assign *a
   memset(&rq, 0, sizeof rq);
   rq.unit = *a;
   rq.options = *o;
+  rq.inject_nonfinite = p->inject_nonfinite;
   /* A child that died between units (killed from outside) refuses the
    * request itself: that is not this unit's doing, so it goes to a new
    * child. Only a death after the unit was taken counts against it. */
@@ -273,6 +278,15 @@ static void render_unit(cv__loaded_scene *loaded, const char *cache_dir, int thr
   double start = cv__monotonic_seconds();
   rc = cv_render_image(scene, &s, a->spp_begin, a->spp_end, &m, cancel_cb, NULL);
   rp->seconds = (float)(cv__monotonic_seconds() - start);
+  if (rc == CV_OK && rq->inject_nonfinite) {
+    static int warned;
+    int injected =
+        cv__inject_nonfinite(scene, &s, a->spp_begin, a->spp_end, &m, rq->inject_nonfinite);
+    if (injected >= 0 && injected < 3 * rq->inject_nonfinite && !warned++)
+      cv__log("unit %llu: room for %d of the %d non-finite samples to inject (%s)", id, injected,
+              3 * rq->inject_nonfinite, CV__INJECT_NONFINITE_ENV);
+    rc = injected < 0 ? injected : CV_OK;
+  }
   if (rc == CV_OK) {
     *pixels = malloc(tile_bytes(a));
     if (*pixels)

@@ -25,12 +25,15 @@ typedef struct cv__render_process {
   atomic_int *cancel;    /* in that page: non-zero asks the render to stop */
   const char *cache_dir; /* borrowed */
   int threads;
-  uint64_t started; /* children started, for the log */
+  int inject_nonfinite; /* the test hook's N (fault_inject.h), 0: off */
+  uint64_t started;     /* children started, for the log */
 } cv__render_process;
 
 /* Prepares p (the shared page; the child starts with the first unit).
- * cache_dir is borrowed for p's life. Returns 0 or -1 (errno set). */
-int cv__render_process_init(cv__render_process *p, const char *cache_dir, int threads);
+ * cache_dir is borrowed for p's life; inject_nonfinite is the test hook's
+ * N (fault_inject.h), 0 when off. Returns 0 or -1 (errno set). */
+int cv__render_process_init(cv__render_process *p, const char *cache_dir, int threads,
+                            int inject_nonfinite);
 
 /* Stops the child (closing its socket, then SIGKILL) and frees p. */
 void cv__render_process_free(cv__render_process *p);

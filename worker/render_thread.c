@@ -44,12 +44,13 @@ static void *render_main(void *arg) {
   return NULL;
 }
 
-int cv__render_thread_start(cv__render_thread *r, const char *cache_dir, int threads, int wake_fd) {
+int cv__render_thread_start(cv__render_thread *r, const char *cache_dir, int threads, int wake_fd,
+                            int inject_nonfinite) {
   memset(r, 0, sizeof *r);
   pthread_mutex_init(&r->mu, NULL);
   pthread_cond_init(&r->cond, NULL);
   r->wake_fd = wake_fd;
-  if (cv__render_process_init(&r->process, cache_dir, threads) != 0) return -1;
+  if (cv__render_process_init(&r->process, cache_dir, threads, inject_nonfinite) != 0) return -1;
   /* Signals are for the main thread, whose poll they must interrupt; the
    * render thread and every thread it starts inherit this mask. */
   sigset_t block, old;

@@ -38,8 +38,10 @@ typedef struct cv__render_thread {
 
 /* Starts the thread with SIGINT and SIGTERM blocked in it (they are the main
  * thread's); cache_dir is borrowed for the thread's life; one byte goes to
- * wake_fd for each result. Returns 0 or -1. */
-int cv__render_thread_start(cv__render_thread *r, const char *cache_dir, int threads, int wake_fd);
+ * wake_fd for each result; inject_nonfinite is the test hook's N
+ * (fault_inject.h), 0 when off. Returns 0 or -1. */
+int cv__render_thread_start(cv__render_thread *r, const char *cache_dir, int threads, int wake_fd,
+                            int inject_nonfinite);
 
 /* Cancels any render, joins the thread and frees what it holds. */
 void cv__render_thread_stop(cv__render_thread *r);

@@ -5,7 +5,8 @@
  * (the render thread), render_process.c (the renderer process it hands each
  * unit to, so a scene that crashes the renderer costs a unit, not the
  * worker), worker_link.c (the connection and its frames), scene_cache.c
- * (scenes on disk and the one loaded).
+ * (scenes on disk and the one loaded), fault_inject.c (a test hook: NaN
+ * and Inf samples in every unit).
  *
  * Threads: the main thread owns the socket and is its only writer, so frames
  * never interleave and need no lock; in a session (session.c) it polls the
@@ -19,6 +20,7 @@
  * thread hand over one unit at a time under the render thread's mutex;
  * signals reach only the main thread. */
 #include "cv_worker.h"
+#include "fault_inject.h"
 #include "render_process.h"
 #include "render_thread.h"
 #include "session.h"
@@ -73,6 +75,7 @@ typedef struct config {
   char *cache_dir; /* owned */
   char name[CV_WIRE_NAME_MAX + 1];
   int once;
+  int inject_nonfinite; /* the test hook's N (fault_inject.h), 0: off */
 } config;
 
 static void usage(FILE *out) {
@@ -87,7 +90,11 @@ static void usage(FILE *out) {
           "  --cache DIR              scene cache (default: $XDG_CACHE_HOME/converge-worker\n"
           "                           or $HOME/.cache/converge-worker)\n"
           "  --name NAME              name shown by the coordinator (default: HOST-PID)\n"
-          "  --once                   exit after one session (0 if it ended cleanly)\n");
+          "  --once                   exit after one session (0 if it ended cleanly)\n"
+          "\n"
+          "A test hook, never for production: %s=N (0 to %d) puts\n"
+          "N NaN, N +Inf and N -Inf samples in every unit, in place of rendered ones.\n",
+          CV__INJECT_NONFINITE_ENV, CV__INJECT_NONFINITE_MAX);
 }
 
 static int bad_usage(const char *fmt, ...) __attribute__((format(printf, 1, 2)));
@@ -204,6 +211,16 @@ static int parse_args(int argc, char **argv, config *c) {
   if (optind < argc) return bad_usage("unexpected argument '%s' (see --help)", argv[optind]);
   if (!c->coordinator || !c->secret_file)
     return bad_usage("--coordinator HOST:PORT and --secret-file FILE are required (see --help)");
+  const char *inject = getenv(CV__INJECT_NONFINITE_ENV);
+  if (inject) {
+    char *end;
+    errno = 0;
+    long v = strtol(inject, &end, 10);
+    if (errno || end == inject || *end || v < 0 || v > CV__INJECT_NONFINITE_MAX)
+      return bad_usage("%s (a test hook) must be an integer in [0, %d], got '%s'",
+                       CV__INJECT_NONFINITE_ENV, CV__INJECT_NONFINITE_MAX, inject);
+    c->inject_nonfinite = (int)v;
+  }
   if (!c->threads) {
     long n = sysconf(_SC_NPROCESSORS_ONLN);
     c->threads = n < 1 ? 1 : n > 1024 ? 1024 : (int)n;
@@ -309,13 +326,19 @@ int main(int argc, char **argv) {
   sigaction(SIGINT, &sa, NULL);
   sigaction(SIGTERM, &sa, NULL);
   signal(SIGPIPE, SIG_IGN);
-  if (cv__render_thread_start(&rend, cfg.cache_dir, cfg.threads, wake[1])) {
+  if (cv__render_thread_start(&rend, cfg.cache_dir, cfg.threads, wake[1], cfg.inject_nonfinite)) {
     cv__log("cannot start the render thread");
     goto out;
   }
   rend_started = 1;
   cv__log("%s: %d threads, cache %s, coordinator %s", cfg.name, cfg.threads, cfg.cache_dir,
           cfg.coordinator);
+  if (cfg.inject_nonfinite)
+    cv__log(
+        "TEST HOOK %s=%d: every unit gets %d NaN, %d +Inf and %d -Inf samples in place of "
+        "rendered ones; never use this in production",
+        CV__INJECT_NONFINITE_ENV, cfg.inject_nonfinite, cfg.inject_nonfinite, cfg.inject_nonfinite,
+        cfg.inject_nonfinite);
 
   static cv__link link;
   uint64_t started = cv__now_ms(), last_report = 0, delay = BACKOFF_MIN_MS;
