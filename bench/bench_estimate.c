@@ -63,7 +63,7 @@ int main(int argc, char **argv) {
       double b = cv__monotonic_seconds();
       if (cv_denoiser_execute(d, film.color, out)) return 1;
       double c = cv__monotonic_seconds();
-      if (cv_estimator_run(e, &film, d, out, &err)) return 1;
+      if (cv_estimator_run(e, &film, NULL, d, out, &err)) return 1;
       double dd = cv__monotonic_seconds();
       if (b - a < best_commit) best_commit = b - a;
       if (c - b < best_exec) best_exec = c - b;

@@ -31,8 +31,7 @@
  * `test_estimate_accuracy --update-references [--force] [SCENE...]`
  * rewrites the committed references whose key is stale (what
  * scripts/update-references.sh runs). */
-#include "cv_denoise.h"
-#include "cv_estimate.h"
+#include "cv_analysis.h"
 #include "cv_film.h"
 #include "cv_monotonic.h"
 #include "cv_render.h"
@@ -220,9 +219,9 @@ static int run_scene(const cv_ref_paths *paths, const cv_ref_scene *rs, double *
   double *scratch = malloc(count * sizeof *scratch);
   cv_moments m, part;
   if (!denoised || !scratch) CV_FAIL("out of memory");
-  cv_estimator *e = NULL;
-  rc = cv_estimator_new(&e, &err);
-  if (rc) CV_FAIL("cv_estimator_new: %s", cv_error_format(&err, buf, sizeof buf));
+  cv_analysis *a = NULL;
+  rc = cv_analysis_new(NULL, 0, &a, &err);
+  if (rc) CV_FAIL("cv_analysis_new: %s", cv_error_format(&err, buf, sizeof buf));
   /* ratios[spp][what][seed], NAN where a render failed */
   double ratios[NUM_SPPS][1 + NUM_PCT][NUM_SEEDS];
   for (int s = 0; s < NUM_SPPS; s++)
@@ -245,24 +244,17 @@ static int run_scene(const cv_ref_paths *paths, const cv_ref_scene *rs, double *
       cv_film film;
       ASSERT_OK(cv_film_from_moments(&film, &m, &err));
 
-      cv_denoiser *d = NULL;
-      cv_denoise_guides g = cv_denoise_guides_of_film(&film);
-      if ((rc = cv_denoiser_new(NULL, &d, &err)) || (rc = cv_denoiser_commit(d, &g, &err)) ||
-          (rc = cv_denoiser_execute(d, film.color, denoised))) {
-        fail("%-26s %4u spp seed %d denoiser failed: %s (%s)", rs->name, spp, seed, cv_strerror(rc),
-             cv_error_format(&err, buf, sizeof buf));
-        cv_denoiser_release(d);
-        cv_film_free(&film);
-        continue;
-      }
-      rc = cv_estimator_run(e, &film, d, denoised, &err);
-      cv_denoiser_release(d);
+      /* Through the analysis, as the pass loop runs it (the denoiser, which
+       * zero variances to believe, the estimator). */
+      rc = cv_analysis_run(a, &film, &err);
       if (rc) {
-        fail("%-26s %4u spp seed %d cv_estimator_run: %s", rs->name, spp, seed,
+        fail("%-26s %4u spp seed %d cv_analysis_run: %s", rs->name, spp, seed,
              cv_error_format(&err, buf, sizeof buf));
         cv_film_free(&film);
         continue;
       }
+      const cv_estimator *e = cv_analysis_estimator(a);
+      memcpy(denoised, cv_analysis_denoised(a), count * sizeof *denoised);
       /* The noisy image's expected relMSE from its own v, normalised by the
        * reference: if the reference is of the same image, this is the true
        * noisy relMSE (a check on the test itself, reported only). */
@@ -311,7 +303,7 @@ static int run_scene(const cv_ref_paths *paths, const cv_ref_scene *rs, double *
     printf("%-26s %4u median over %d seeds: relMSE %s  p90 %s  p95 %s  p99 %s\n", rs->name, spps[s],
            NUM_SEEDS, cells[0], cells[1], cells[2], cells[3]);
   }
-  cv_estimator_release(e);
+  cv_analysis_release(a);
   free(denoised);
   free(scratch);
   cv_reference_free(&ref);

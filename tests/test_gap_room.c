@@ -22,7 +22,10 @@
 
 #define SPP 64
 #define NUM_SEEDS 3
-#define FACTOR 2.0 /* estimate / true within [1/FACTOR, FACTOR] */
+/* estimate / true within [1/FACTOR, FACTOR]. Measured: 1.5-2.0 for both
+ * (at the commit that added this test; heavy-tailed noise, a mean of a few
+ * rare hits, puts SURE on the high side, METHOD.md 8.8). */
+#define FACTOR 2.5
 
 static const double p95 = 0.95;
 
@@ -51,7 +54,7 @@ static errors raw_estimate(const cv_film *film, float *denoised) {
   ASSERT_OK(cv_denoiser_commit(d, &g, &err));
   ASSERT_OK(cv_denoiser_execute(d, film->color, denoised));
   ASSERT_OK(cv_estimator_new(&e, &err));
-  ASSERT_OK(cv_estimator_run(e, film, d, denoised, &err));
+  ASSERT_OK(cv_estimator_run(e, film, NULL, d, denoised, &err));
   errors r = {cv_estimator_relmse(e, NULL), cv_estimator_percentile(e, p95, NULL)};
   cv_estimator_release(e);
   cv_denoiser_release(d);
@@ -90,7 +93,7 @@ int main(void) {
   int failures = 0;
   printf(
       "seed  zero var  untrusted  relMSE est / true (ratio)    p95 est / true (ratio)"
-      "      every zero trusted: relMSE, p95 ratios\n");
+      "      every zero trusted: true relMSE, p95; est/true ratios\n");
   for (int seed = 1; seed <= NUM_SEEDS; seed++) {
     st.seed = (uint32_t)seed;
     st.threads = 0;
@@ -110,10 +113,12 @@ int main(void) {
     errors raw = raw_estimate(&film, raw_denoised);
     errors raw_truth = true_errors(raw_denoised, &ref, relse);
     size_t untrusted = cv_analysis_untrusted_zeros(a);
-    printf("%4d  %7.1f%%  %8.1f%%  %.3e / %.3e (%.2f)  %.3e / %.3e (%.2f)    %.2f, %.2f\n", seed,
-           100.0 * (double)zeros / (double)n, 100.0 * (double)untrusted / (double)n, est.relmse,
-           truth.relmse, est.relmse / truth.relmse, est.p95, truth.p95, est.p95 / truth.p95,
-           raw.relmse / raw_truth.relmse, raw.p95 / raw_truth.p95);
+    printf(
+        "%4d  %7.1f%%  %8.1f%%  %.3e / %.3e (%.2f)  %.3e / %.3e (%.2f)    %.3e, %.3e; %.2f, "
+        "%.2f\n",
+        seed, 100.0 * (double)zeros / (double)n, 100.0 * (double)untrusted / (double)n, est.relmse,
+        truth.relmse, est.relmse / truth.relmse, est.p95, truth.p95, est.p95 / truth.p95,
+        raw_truth.relmse, raw_truth.p95, raw.relmse / raw_truth.relmse, raw.p95 / raw_truth.p95);
     /* The scene is the hard case: most entries are zero at 64 spp. */
     if (2 * zeros < n) {
       printf("  FAIL: only %zu of %zu entries have zero variance\n", zeros, n);

@@ -59,9 +59,9 @@ int cv_analysis_run(cv_analysis *a, const cv_film *film, cv_error *err) {
     a->pixels = pixels;
   }
   double t0 = cv__monotonic_seconds();
-  /* The denoiser and the estimator both see the variance with its
-   * untrusted zeros replaced: one film, so the probes perturb exactly
-   * what the denoiser was told the noise is. */
+  /* The denoiser is given the variance with its untrusted zeros replaced
+   * (else its inverse-variance weights believe them without bound); the
+   * estimator judges entries by it, and keeps the measured one for SURE. */
   if (!film->variance)
     return cv_error_set(err, CV_EINVAL, NULL, 0, "analysis: the film has no variance");
   if (cv__variance_trust(film, a->variance, &a->untrusted_zeros))
@@ -69,8 +69,7 @@ int cv_analysis_run(cv_analysis *a, const cv_film *film, cv_error *err) {
                         film->width, film->height);
   cv_film trusted = *film;
   trusted.variance = a->variance;
-  film = &trusted;
-  cv_denoise_guides g = cv_denoise_guides_of_film(film);
+  cv_denoise_guides g = cv_denoise_guides_of_film(&trusted);
   int rc = cv_denoiser_commit(a->denoiser, &g, err);
   if (rc == CV_OK) {
     rc = cv_denoiser_execute(a->denoiser, film->color, a->denoised);
@@ -80,7 +79,7 @@ int cv_analysis_run(cv_analysis *a, const cv_film *film, cv_error *err) {
   }
   if (rc) return rc;
   double t1 = cv__monotonic_seconds();
-  rc = cv_estimator_run(a->estimator, film, a->denoiser, a->denoised, err);
+  rc = cv_estimator_run(a->estimator, film, a->variance, a->denoiser, a->denoised, err);
   if (rc) return rc;
   a->denoise_seconds = t1 - t0;
   a->estimate_seconds = cv__monotonic_seconds() - t1;

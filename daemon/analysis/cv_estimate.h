@@ -16,7 +16,7 @@
  *    error from the blocks' own sampling error.
  *
  * Life cycle like the denoiser's: cv_estimator_new -> set_param (optional)
- * -> cv_estimator_run(film, denoiser, denoised) after every pass -> the
+ * -> cv_estimator_run(film, noise, denoiser, denoised) after every pass -> the
  * queries -> cv_estimator_release. A run replaces the previous results. No
  * I/O; the denoiser's threads are the only ones used. */
 #ifndef CV_ESTIMATE_H
@@ -42,15 +42,17 @@ int cv_estimator_new(cv_estimator **out, cv_error *err);
 int cv_estimator_set_param(cv_estimator *e, const char *name, double value, cv_error *err);
 
 /* Estimates the error of `denoised` = D(film->color) (3 floats/pixel,
- * borrowed for the call). d must be committed with the film's guides
- * (cv_denoise_guides_of_film); it is executed `probes` more times. A zero
- * variance (over two or more samples) is taken as exact: cv_analysis_run
- * passes a film whose untrusted zeros are replaced (variance_trust.h).
- * Returns
- * 0, CV_EINVAL (sizes, a non-finite input) or CV_ENOMEM; on failure the
- * previous results are gone. */
-int cv_estimator_run(cv_estimator *e, const cv_film *film, cv_denoiser *d, const float *denoised,
-                     cv_error *err);
+ * borrowed for the call). d must be committed with guides of this film
+ * (cv_denoise_guides_of_film, its variance may be `noise`); it is executed
+ * `probes` more times. SURE and the probes use the film's measured
+ * variance. `noise` (3 floats/pixel, or NULL: the film's variance) is the
+ * noise level an entry is judged by: an entry of noise 0 (over two or more
+ * samples) is exact, and the bias and normaliser tests compare with it;
+ * cv_analysis_run passes the film's variance with its untrusted zeros
+ * replaced (variance_trust.h). Returns 0, CV_EINVAL (sizes, a non-finite
+ * input) or CV_ENOMEM; on failure the previous results are gone. */
+int cv_estimator_run(cv_estimator *e, const cv_film *film, const float *noise, cv_denoiser *d,
+                     const float *denoised, cv_error *err);
 
 /* The estimated mean relative squared error of the last run, over every
  * pixel-channel; *se (may be NULL) its standard error. NAN before a run. */

@@ -245,6 +245,25 @@ static int run_probes(cv_estimator *e, const cv_film *film, cv_denoiser *d, cons
  * bias, not noise (9.2 at 4 spp, 3.6 at 16, 3.1 at 64; METHOD 8.2). Exact
  * for 1 and 2 degrees of freedom, the Cornish-Fisher series beyond (within
  * 2% at 3, far closer above). */
+/* 1 if a neighbour (3x3, same channel) of entry j is a zero the analysis
+ * did not believe (measured variance 0, noise level above 0): the entry
+ * lives where most samples are 0 and light is found by a few rare hits (a
+ * room lit through a gap). There a y far above d is the luck of a few
+ * hits, not a highlight the denoiser darkened, and it is those entries'
+ * SURE that balances their zero neighbours': bounding it made the gap
+ * room's estimate 10x low. */
+static int among_luck_zeros(const cv_film *film, const float *noise, size_t j) {
+  if (!noise) return 0;
+  size_t i = j / 3, c = j % 3, w = (size_t)film->width, h = (size_t)film->height;
+  size_t x = i % w, y = i / w;
+  for (size_t v = y > 0 ? y - 1 : 0; v <= y + 1 && v < h; v++)
+    for (size_t u = x > 0 ? x - 1 : 0; u <= x + 1 && u < w; u++) {
+      size_t k = 3 * (v * w + u) + c;
+      if (film->variance[k] == 0.0f && noise[k] > 0.0f) return 1;
+    }
+  return 0;
+}
+
 static double t_three_sigma(uint32_t spp, double z) {
   const double p = 1.0 - 0.5 * erfc(z / M_SQRT2);
   if (spp == 0) return z; /* unknown count: the normal bound */
@@ -262,7 +281,8 @@ static double t_three_sigma(uint32_t spp, double z) {
 
 /* Fills rel_sure, rel_var, outlier from the probes' vdiv and var (which
  * arrive in rel_sure and rel_var and are overwritten). */
-static void relative_entries(cv_estimator *e, const cv_film *film, const float *denoised) {
+static void relative_entries(cv_estimator *e, const cv_film *film, const float *noise,
+                             const float *denoised) {
   size_t n = cv_film_pixels(film);
   double eps = e->p.rel_eps, noisy = 0.0;
   size_t outliers = 0;
@@ -278,17 +298,22 @@ static void relative_entries(cv_estimator *e, const cv_film *film, const float *
     for (int c = 0; c < 3; c++) {
       size_t j = 3 * i + (size_t)c;
       double y = film->color[j], v = film->variance[j], d = denoised[j];
+      /* The noise level the tests below compare against: the measured
+       * variance, or where its zero was luck the neighbourhood's. SURE
+       * itself keeps the measured one: it is unbiased, and adding the
+       * borrowed ones would count the neighbourhood's variance twice. */
+      double vt = noise ? noise[j] : v;
       double vdiv = e->rel_sure[j], var = e->rel_var[j];
       double diff2 = (d - y) * (d - y);
       /* d stands in for the unknown mean, except where it is far outside
        * y's own noise: next to bright edges d^2 alone underestimates the
        * error several times (METHOD 8.2). */
-      double norm = (diff2 > t2 * v ? y * y : d * d) + eps;
+      double norm = (diff2 > t2 * vt ? y * y : d * d) + eps;
       double sure = diff2 - v + 2.0 * vdiv;
-      if (v == 0.0 && spp != 1) {
+      if (vt == 0.0 && spp != 1) {
         /* No variance over two or more samples, and the caller trusts it
-         * (cv_analysis gives the zeros it cannot trust their
-         * neighbourhood's variance first: variance_trust.h): y is the
+         * (cv_analysis passes the zeros it cannot trust with their
+         * neighbourhood's variance as `noise`: variance_trust.h): y is the
          * converged value (empty background, a constant environment, a
          * channel the surface does not reflect), so d's error is known
          * exactly, and it stays out of the blocks, whose variance it would
@@ -300,17 +325,18 @@ static void relative_entries(cv_estimator *e, const cv_film *film, const float *
       }
       e->rel_sure[j] = sure / norm;
       e->rel_var[j] = var / norm;
-      if (d > 0.0 && y - sqrt(v) >= 0.5 * d) {
+      if (d > 0.0 && y - sqrt(vt) >= 0.5 * d && !among_luck_zeros(film, noise, j)) {
         /* y a standard error above d / 2 says mu >= d / 2, and then
          * (d - mu)^2 <= mu^2: the RelSE is at most 1. Where the denoiser
          * has darkened a bright, heavy-tailed pixel (a thin highlight,
          * a light's anti-aliased edge), SURE over d^2 alone reads tens or
          * hundreds, and a handful of such entries set a whole block's
-         * mean (the lamp 3x, Cornell boxes 1.5-2.8x over at 16 spp). */
+         * mean (the lamp 3x, Cornell boxes 1.5-2.8x over at 16 spp).
+         * Not among zeros that were luck: see among_luck_zeros. */
         if (e->rel_sure[j] > 1.0) e->rel_sure[j] = 1.0;
         if (e->rel_var[j] > 1.0) e->rel_var[j] = 1.0;
       }
-      e->outlier[j] = diff2 > t2 * (v + var) ? ENTRY_OUTLIER : ENTRY_BLOCK;
+      e->outlier[j] = diff2 > t2 * (vt + var) ? ENTRY_OUTLIER : ENTRY_BLOCK;
       outliers += e->outlier[j] == ENTRY_OUTLIER;
       noisy += v / (y * y + eps);
     }
@@ -437,8 +463,8 @@ static int build_mixture(cv_estimator *e, double shift, cv_mixture **out, cv_err
   return cv_mixture_new(e->mix_s2, e->mix_lambda, m, out, err);
 }
 
-int cv_estimator_run(cv_estimator *e, const cv_film *film, cv_denoiser *d, const float *denoised,
-                     cv_error *err) {
+int cv_estimator_run(cv_estimator *e, const cv_film *film, const float *noise, cv_denoiser *d,
+                     const float *denoised, cv_error *err) {
   if (!e || !film || !film->color || !film->variance || !d || !denoised)
     return cv_error_set(err, CV_EINVAL, NULL, 0, "estimator: missing film, denoiser or image");
   free_results(e);
@@ -448,7 +474,7 @@ int cv_estimator_run(cv_estimator *e, const cv_film *film, cv_denoiser *d, const
   size_t n = cv_film_pixels(film), m = 3 * n;
   for (size_t j = 0; j < m; j++)
     if (!isfinite(denoised[j]) || !isfinite(film->color[j]) || !(film->variance[j] >= 0.0f) ||
-        !isfinite(film->variance[j]))
+        !isfinite(film->variance[j]) || (noise && !(noise[j] >= 0.0f && isfinite(noise[j]))))
       return cv_error_set(err, CV_EINVAL, NULL, 0,
                           "estimator: pixel (%zu, %zu) channel %zu is not finite (or has a "
                           "negative variance)",
@@ -458,7 +484,7 @@ int cv_estimator_run(cv_estimator *e, const cv_film *film, cv_denoiser *d, const
   if (rc)
     return cv_error_set(err, rc, NULL, 0, "estimator: the %s denoiser failed on a probe: %s",
                         cv_denoiser_name(d), cv_strerror(rc));
-  relative_entries(e, film, denoised);
+  relative_entries(e, film, noise, denoised);
 
   cv__entries entries = {film->width, film->height, e->rel_sure, e->rel_var, e->outlier};
   cv__kdtree_params tp = {e->p.min_leaf, e->p.always_split, e->p.split_z};

@@ -2,6 +2,7 @@
  * (variance_trust.h). */
 #include "variance_trust.h"
 
+#include <float.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -84,7 +85,7 @@ int cv__variance_trust(const cv_film *film, float *out, size_t *replaced) {
         }
         if (!(s > 0.0) || !(k > 0.0)) continue; /* nothing near it has varied */
         double v = s / k / (film->spp ? (double)n : 1.0);
-        out[j] = v < 3.4e38 ? (float)v : 3.4e38f;
+        out[j] = v < FLT_MAX ? (float)v : FLT_MAX; /* saturate, as the film does */
         count++;
       }
     }
