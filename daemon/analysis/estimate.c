@@ -240,11 +240,6 @@ static int run_probes(cv_estimator *e, const cv_film *film, cv_denoiser *d, cons
 
 /* ---- per pixel-channel relative estimates ---- */
 
-/* Two-sided "3 sigma" Student-t quantile (p = Phi(3)) for dof degrees of
- * freedom: the bound beyond which a difference from the noisy mean is
- * bias, not noise (9.2 at 4 spp, 3.6 at 16, 3.1 at 64; METHOD 8.2). Exact
- * for 1 and 2 degrees of freedom, the Cornish-Fisher series beyond (within
- * 2% at 3, far closer above). */
 /* 1 if a neighbour (3x3, same channel) of entry j is a zero the analysis
  * did not believe (measured variance 0, noise level above 0): the entry
  * lives where most samples are 0 and light is found by a few rare hits (a
@@ -264,6 +259,11 @@ static int among_luck_zeros(const cv_film *film, const float *noise, size_t j) {
   return 0;
 }
 
+/* Two-sided "3 sigma" Student-t quantile (p = Phi(3)) for dof degrees of
+ * freedom: the bound beyond which a difference from the noisy mean is
+ * bias, not noise (9.2 at 4 spp, 3.6 at 16, 3.1 at 64; METHOD 8.2). Exact
+ * for 1 and 2 degrees of freedom, the Cornish-Fisher series beyond (within
+ * 2% at 3, far closer above). */
 static double t_three_sigma(uint32_t spp, double z) {
   const double p = 1.0 - 0.5 * erfc(z / M_SQRT2);
   if (spp == 0) return z; /* unknown count: the normal bound */
