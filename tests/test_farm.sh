@@ -23,7 +23,7 @@ cleanup() {
 trap cleanup EXIT
 fail() { echo "FAIL: $*"; for f in "$work"/coord*.log; do echo "--- $f"; tail -n 20 "$f"; done; exit 1; }
 
-job_args=(--run-job cornell-box --spp 128 --width 128 --height 96 --tile 16 --unit-spp 8
+job_args=(--run-job cornell-box --spp 256 --width 128 --height 96 --tile 16 --unit-spp 8
           --pass-spp 32 --seed 3 --heartbeat-ms 200 --lease-ms 1500)
 
 # Starts converged for one job; sets port and cpid. $1: name, then extra args.
@@ -113,14 +113,16 @@ for _ in $(seq 200); do
   sleep 0.02
 done
 # The first dies a random moment after the first checkpoint, the second
-# after the second: mid-job whatever the machine's speed.
+# after the second: mid-job whatever the machine's speed. The job has 8
+# passes, so a test process the machine starves for a few passes (load 8:
+# 128 spp in 4 passes once ended before the second kill) still kills mid-job.
 for v in 0 1; do
   for _ in $(seq 1000); do
     grep -q "pass $((v + 1)) ([0-9]* spp) checkpointed" "$work/coord-killed.log" && break
     sleep 0.01
   done
   sleep "0.0$((RANDOM % 10))"
-  grep -q 'pass 4 (128 spp) checkpointed' "$work/coord-killed.log" && fail "the job ended before kill $v"
+  grep -q 'pass 8 (256 spp) checkpointed' "$work/coord-killed.log" && fail "the job ended before kill $v"
   kill -9 "${victims[$v]}" 2>/dev/null || true
 done
 wait_coordinator killed
@@ -141,7 +143,7 @@ pids+=("$!")
 for _ in $(seq 600); do grep -q 'pass 1 (32 spp) checkpointed' "$work/coord-restart-1.log" && break; sleep 0.01; done
 kill -9 "$cpid"
 wait "$cpid" 2>/dev/null || true
-grep -q 'pass 4 (128 spp) checkpointed' "$work/coord-restart-1.log" && fail "the job finished before the kill"
+grep -q 'pass 8 (256 spp) checkpointed' "$work/coord-restart-1.log" && fail "the job finished before the kill"
 "$converged" "${restart_args[@]}" 2>"$work/coord-restart-2.log" &
 cpid=$!
 pids+=("$cpid")
