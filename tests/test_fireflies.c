@@ -16,6 +16,7 @@
  * that leaves the firefly as it is (NLM finds no similar patch) has none. */
 #include "cv_analysis.h"
 #include "cv_test.h"
+#include "test_util.h"
 
 #include <math.h>
 #include <stdint.h>
@@ -32,13 +33,7 @@
 static const int firefly_xy[NUM_FIREFLIES][2] = {{10, 10}, {40, 20}, {55, 40}};
 
 static uint64_t rng_state;
-static double uniform(void) {
-  uint64_t z = (rng_state += 0x9E3779B97F4A7C15ull);
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  z ^= z >> 31;
-  return (double)(z >> 11) * 0x1p-53;
-}
+static double uniform(void) { return cv_test_uniform(&rng_state); }
 
 static int firefly_index(int x, int y) {
   for (int k = 0; k < NUM_FIREFLIES; k++)

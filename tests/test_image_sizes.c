@@ -9,6 +9,7 @@
  * takes the same shapes through `converge render`, `denoise`, `estimate`. */
 #include "cv_analysis.h"
 #include "cv_test.h"
+#include "test_util.h"
 
 #include <math.h>
 #include <stdint.h>
@@ -17,13 +18,7 @@
 #include <string.h>
 
 static uint64_t rng_state;
-static double uniform(void) {
-  uint64_t z = (rng_state += 0x9E3779B97F4A7C15ull);
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  z ^= z >> 31;
-  return (double)(z >> 11) * 0x1p-53;
-}
+static double uniform(void) { return cv_test_uniform(&rng_state); }
 
 /* 16 noisy samples a pixel of a gradient with an albedo edge. */
 static void make_film(cv_film *f, int w, int h) {

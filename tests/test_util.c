@@ -123,3 +123,11 @@ const char *cv_test_pathf(char *out, size_t size, const char *fmt, ...) {
   if (n < 0 || (size_t)n >= size) CV_FAIL("path too long: %s...", out);
   return out;
 }
+
+double cv_test_uniform(uint64_t *state) {
+  uint64_t z = (*state += 0x9E3779B97F4A7C15ull);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  z ^= z >> 31;
+  return (double)(z >> 11) * 0x1p-53;
+}

@@ -10,6 +10,7 @@
 #include "scene.h"
 
 #include <stddef.h>
+#include <stdint.h>
 
 /* Writes n bytes of data to path (created or truncated); fails the test if
  * the file cannot be opened, fully written or closed. */
@@ -64,5 +65,9 @@ cv_scene *cv_test_load_scene(const char *path, const cv_scene_options *opt);
  * The formatted error is copied to msg (may be NULL) for further checks. */
 void cv_test_expect_error(const char *what, int rc, const cv_error *err, int code,
                           const char *names, const char *fragment, char *msg, size_t msg_size);
+
+/* A uniform double in [0, 1) from the splitmix64 sequence of *state
+ * (advanced): the tests' one small, seedable, platform-independent RNG. */
+double cv_test_uniform(uint64_t *state);
 
 #endif

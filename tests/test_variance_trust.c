@@ -8,6 +8,7 @@
  * beside dim pixels leaves no rounding in their borrowed values (the sums
  * are fresh, not running). */
 #include "cv_test.h"
+#include "test_util.h"
 #include "variance_trust.h"
 
 #include <math.h>
@@ -18,13 +19,7 @@
 #define R CV_VARIANCE_TRUST_RADIUS
 
 static uint64_t rng_state = 12345;
-static double uniform(void) {
-  uint64_t z = (rng_state += 0x9E3779B97F4A7C15ull);
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  z ^= z >> 31;
-  return (double)(z >> 11) * 0x1p-53;
-}
+static double uniform(void) { return cv_test_uniform(&rng_state); }
 
 /* The rule, written out again: random unless albedo 0, depth variance 0 or
  * fewer than two samples. */
