@@ -13,6 +13,12 @@
 # Cycles records its own timings in the EXR's metadata
 # (cycles.ViewLayer.synchronization_time: scene export and BVH build;
 # cycles.ViewLayer.render_time: path tracing alone), which the benchmark reads.
+#
+# Defaults: uniform sampling (adaptive off), no denoiser, one RGB EXR.
+# bench-cycles-adaptive adds --adaptive-threshold T (Cycles' noise threshold;
+# --spp is then the per-pixel maximum) and --sample-count, which writes a
+# multilayer EXR instead, with Cycles' per-pixel sample-count pass beside the
+# colour, so the mean samples per pixel of an adaptive render can be read.
 import argparse
 import math
 import os
@@ -34,6 +40,12 @@ def parse_args():
                    help="Cycles bounces after the camera hit (path vertices - 1)")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--adaptive-threshold", type=float, default=0.0,
+                   help="adaptive sampling noise threshold; 0 (default) = adaptive off")
+    p.add_argument("--adaptive-min-samples", type=int, default=0,
+                   help="adaptive sampling's minimum spp; 0 (default) = Cycles' automatic one")
+    p.add_argument("--sample-count", action="store_true",
+                   help="write a multilayer EXR with the per-pixel sample-count pass")
     p.add_argument("--light-pos", type=float, nargs=3, default=[213.0, 300.0, 227.0])
     p.add_argument("--light-intensity", type=float, nargs=3,
                    default=[1e5, 1e5, 1e5], help="radiant intensity I per channel (W/sr)")
@@ -164,7 +176,10 @@ def configure(scene, a):
     c = scene.cycles
     c.device = "CPU"
     c.samples = a.spp
-    c.use_adaptive_sampling = False
+    c.use_adaptive_sampling = a.adaptive_threshold > 0
+    if c.use_adaptive_sampling:
+        c.adaptive_threshold = a.adaptive_threshold
+        c.adaptive_min_samples = a.adaptive_min_samples
     c.use_denoising = False
     c.seed = a.seed
     c.max_bounces = a.max_bounces
@@ -198,7 +213,12 @@ def configure(scene, a):
     scene.view_settings.gamma = 1.0
     scene.sequencer_colorspace_settings.name = "Linear"
     s = scene.render.image_settings
-    s.file_format = "OPEN_EXR"
+    if a.sample_count:
+        # Only a multilayer EXR carries passes beyond the combined colour.
+        scene.view_layers[0].cycles.pass_debug_sample_count = True
+        s.file_format = "OPEN_EXR_MULTILAYER"
+    else:
+        s.file_format = "OPEN_EXR"
     s.color_mode = "RGB"
     s.color_depth = "32"
     s.exr_codec = "ZIP"

@@ -7,6 +7,16 @@ run_target('bench-render',
             '--buildtype', get_option('buildtype')],
   depends: converge_exe)
 
+# `ninja -C build bench-cycles-adaptive`: converge's relMSE goal against
+# Cycles' adaptive sampling at noise thresholds 0.1 and 0.01, wall time to
+# the same true error, at 128x128 and 512x512 (references cached in
+# bench-cache; about 1.5 hours on 2 cores the first time; see README.md).
+run_target('bench-cycles-adaptive',
+  command: [files('cycles_adaptive.py'), '--converge', converge_exe,
+            '--buildtype', get_option('buildtype'),
+            '--cache', meson.project_build_root() / 'bench-cache' / 'cycles-adaptive'],
+  depends: converge_exe)
+
 # `ninja -C build bench-denoise`: every denoiser on every reference scene at
 # 4-256 spp against the high-spp references of tests/reference_scenes.h (the
 # committed ones when fresh, else rendered once into bench-cache: 5-10
