@@ -61,7 +61,7 @@ CONVERGE_REF_SEED = 1001
 # takes about 1100 spp on average, 4096 at most; converge about 550); at 512
 # less, because each costs 16x more there: 20-40 minutes (see README.md).
 CYCLES_REF_SPP = {128: 16384, 512: 4096}
-CONVERGE_REF_SPP = {128: 16384, 512: 8192}
+CONVERGE_REF_SPP = {128: 16384, 512: 4096}
 
 CYCLES_RGB = ("R", "G", "B")
 CYCLES_LAYER = tuple("ViewLayer.Combined." + c for c in "RGB")
