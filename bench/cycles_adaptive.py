@@ -57,11 +57,15 @@ EPS = 0.01  # relMSE's regulariser, CV_TRUE_REL_EPS
 # sample (converge's sample s of a pixel is the same at the same seed).
 CYCLES_REF_SEEDS = (1, 2)
 CONVERGE_REF_SEED = 1001
-# Reference spp by size, chosen >= 4-16x the counts measured (Cycles at 0.01
-# takes about 1100 spp on average, 4096 at most; converge about 550); at 512
-# less, because each costs 16x more there: 20-40 minutes (see README.md).
+# Reference spp by size, chosen >= 4-16x the counts measured where that is
+# affordable (Cycles at 0.01 takes about 1100 spp on average, 4096 at most;
+# converge about 460). At 512 each costs 16x more (Cycles' 4096 took about
+# 50 minutes on a loaded 2-core machine), so there converge's is only about
+# 4x its stop: its noise is then about the size of the error measured, but
+# the subtraction is precise (per-pixel variances of 2048 samples each,
+# averaged over 786432 pixel-channels), and the noise is printed.
 CYCLES_REF_SPP = {128: 16384, 512: 4096}
-CONVERGE_REF_SPP = {128: 16384, 512: 4096}
+CONVERGE_REF_SPP = {128: 16384, 512: 2048}
 
 CYCLES_RGB = ("R", "G", "B")
 CYCLES_LAYER = tuple("ViewLayer.Combined." + c for c in "RGB")
