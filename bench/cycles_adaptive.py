@@ -342,12 +342,21 @@ def main():
     if a.rounds < 1 or any(s < 1 for s in a.sizes) or any(not 0 < t < 1 for t in a.thresholds):
         die("--rounds and the sizes must be positive, the thresholds in (0, 1)")
 
-    subprocess.run([os.path.join(ROOT, "scripts", "install-deps.sh"), "bench"], check=True)
+    if a.cycles_ref_spp is not None and (a.cycles_ref_spp < 2 or a.cycles_ref_spp % 2):
+        die("--cycles-ref-spp must be even (two halves) and at least 2")
+    if a.converge_ref_spp is not None and a.converge_ref_spp < 1:
+        die("--converge-ref-spp must be positive")
+
+    def must(cmd, **kw):
+        if subprocess.run(cmd, **kw).returncode != 0:
+            die("%s failed" % " ".join(cmd))
+    must([os.path.join(ROOT, "scripts", "install-deps.sh"), "bench"])
     if not a.converge:
+        # Standalone: the release binary in build/, as render_bench.sh does.
         build = os.path.join(ROOT, "build")
         if not os.path.exists(os.path.join(build, "build.ninja")):
-            subprocess.run(["meson", "setup", build, "--buildtype=release"], check=True, stdout=subprocess.DEVNULL)
-        subprocess.run(["ninja", "-C", build, "cli/converge"], check=True, stdout=subprocess.DEVNULL)
+            must(["meson", "setup", build, "--buildtype=release"], stdout=subprocess.DEVNULL)
+        must(["ninja", "-C", build, "cli/converge"], stdout=subprocess.DEVNULL)
         a.converge = os.path.join(build, "cli", "converge")
     if not os.access(a.converge, os.X_OK):
         die("no converge binary at " + a.converge)
