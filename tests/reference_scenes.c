@@ -540,6 +540,11 @@ int cv_reference_get(const cv_ref_paths *p, const cv_ref_scene *rs, const cv_sce
             cv_error_format(err, buf, sizeof buf));
     cv_error_clear(err);
   }
+  if (p->never_render)
+    return cv_error_set(err, CV_ENOTFOUND, committed[0] ? committed : cached, 0,
+                        "no fresh reference for %s of key %s (not rendering one here: run "
+                        "scripts/update-references.sh %s and commit it)",
+                        rs->name, key, rs->name);
   if (!committed[0]) {
     fprintf(stderr,
             "\n*** NOTE: no reference for %s of key %s in the cache: rendering %u spp into %s "
@@ -557,11 +562,6 @@ int cv_reference_get(const cv_ref_paths *p, const cv_ref_scene *rs, const cv_sce
             "scripts/update-references.sh to commit fresh ones) ***\n",
             rs->name, why, rs->ref_spp, cached);
   }
-  if (p->never_render)
-    return cv_error_set(err, CV_ENOTFOUND, committed[0] ? committed : cached, 0,
-                        "no fresh reference for %s of key %s (not rendering one here: run "
-                        "scripts/update-references.sh %s and commit it)",
-                        rs->name, key, rs->name);
   if ((rc = mkdir_p(p->cache_dir, err))) return rc;
   double seconds = 0.0;
   if ((rc = reference_render(rs, scene, settings, cached, key, &seconds, err))) return rc;
