@@ -20,13 +20,14 @@ import os
 import re
 import resource
 import select
-import signal
 import socket
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
+
+from process_util import stop_process
 
 BUILD = os.environ.get("CV_BUILD_DIR") or os.path.join(os.path.dirname(__file__), "..", "build")
 CONVERGED = os.path.join(BUILD, "daemon", "converged")
@@ -88,15 +89,7 @@ class Daemon:
 
     def stop(self):
         """SIGTERM; returns the exit status (non-zero on a sanitizer's report)."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(30)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        self.log.close()
-        return self.proc.returncode
+        return stop_process(self.proc, self.log)
 
     def stop_cleanly(self, what):
         code = self.stop()

@@ -22,7 +22,6 @@ import math
 import os
 import re
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -31,6 +30,7 @@ import time
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", "bench"))
 from compare_images import decode_exr, exr_attr, exr_channels, read_exr_header  # noqa: E402
+from process_util import stop_process  # noqa: E402
 
 BUILD = os.environ.get("CV_BUILD_DIR") or os.path.join(HERE, "..", "build")
 CONVERGED = os.path.join(BUILD, "daemon", "converged")
@@ -78,14 +78,7 @@ class Process:
         return None
 
     def stop_cleanly(self):
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(30)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        self.log.close()
+        stop_process(self.proc, self.log)
         text = self.text()
         check(self.proc.returncode == 0 and "runtime error" not in text and
               "Sanitizer" not in text,
