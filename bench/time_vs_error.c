@@ -59,6 +59,7 @@
 #define MIN_SPP 16
 #define MAX_PICK 32
 #define GOAL_SPP_MAX 256
+#define TILE_RANK_SIDE 16 /* the tiles of the error map's rank correlation */
 
 typedef struct options {
   const char *scenes[MAX_PICK];
@@ -66,7 +67,8 @@ typedef struct options {
   int seeds, size;
   uint32_t max_spp, ref_spp, goal_cap;
   const char *out_dir, *cache_dir, *scenes_dir;
-  int replot; /* only the plots, from out_dir's CSV files */
+  int replot;               /* only the plots, from out_dir's CSV files */
+  double aim, confidence_z; /* the pass loop's (0 = its defaults) */
 } options;
 
 static const char *const goal_names[TVE_GOALS] = {"relmse", "p95"};
@@ -120,14 +122,20 @@ static tve_row blank_row(tve_kind kind, const char *scene, int size) {
   r.stop = "";
   r.goal_value = r.denoise_seconds = r.estimate_seconds = NAN;
   r.est_noisy_relmse = r.est_relmse = r.est_relmse_se = r.est_p95 = r.est_p95_se = NAN;
-  r.oracle_spp = r.oracle_seconds = r.spp_ratio = r.seconds_ratio = NAN;
+  r.oracle_spp = r.oracle_seconds = r.spp_ratio = r.seconds_ratio = r.tile_rank = NAN;
   return r;
 }
 
-static void fill_estimates(tve_row *r, const cv_estimator *e) {
+/* The estimates, and how well the error map ranks the 16x16 tiles (its
+ * denoised image's corrected true RelSE computed again into scratch). */
+static void fill_estimates(tve_row *r, const cv_estimator *e, const float *denoised,
+                           const cv_reference *ref, double *scratch) {
   r->est_relmse = cv_estimator_relmse(e, &r->est_relmse_se);
   r->est_p95 = cv_estimator_percentile(e, 0.95, &r->est_p95_se);
   r->est_noisy_relmse = cv_estimator_noisy_relmse(e);
+  cv_true_relse(denoised, ref, 1, scratch);
+  r->tile_rank = cv_true_tile_rank_correlation(cv_estimator_error_map(e), scratch, ref->width,
+                                               ref->height, TILE_RANK_SIDE);
 }
 
 /* ---- one scene ---- */
@@ -207,7 +215,7 @@ static int fixed_series(scene_ctx *c, const uint32_t *spps, int count, uint32_t 
     r.denoise_seconds = cv_analysis_denoise_seconds(a);
     r.estimate_seconds = cv_analysis_estimate_seconds(a);
     fill_truths(&r, &t);
-    fill_estimates(&r, cv_analysis_estimator(a));
+    fill_estimates(&r, cv_analysis_estimator(a), cv_analysis_denoised(a), &c->ref, c->scratch);
     for (int g = 0; g < TVE_GOALS; g++) err_at[g][i] = goal_truth(&t, g);
     if ((rc = tve_add_row(c->res, &r))) break;
     if (spps[i] == curve_spp) {
@@ -265,8 +273,13 @@ static int goal_run(scene_ctx *c, int g, const cv_goal *goal, uint64_t seed, dou
                     double oracle_seconds, cv_error *err) {
   cv_render_settings st = c->st;
   st.seed = seed;
-  cv_pass_loop_config cfg = {
-      .width = st.width, .height = st.height, .goal = *goal, .denoiser = NULL, .threads = 0};
+  cv_pass_loop_config cfg = {.width = st.width,
+                             .height = st.height,
+                             .goal = *goal,
+                             .denoiser = NULL,
+                             .threads = 0,
+                             .aim = c->opt->aim,
+                             .confidence_z = c->opt->confidence_z};
   cv_pass_loop *loop = NULL;
   int rc = cv_pass_loop_new(&cfg, &loop, err);
   if (rc) return rc;
@@ -308,8 +321,11 @@ static int goal_run(scene_ctx *c, int g, const cv_goal *goal, uint64_t seed, dou
     r.est_relmse_se = pr->relmse_se;
     r.est_p95 = pr->p95;
     r.est_p95_se = pr->p95_se;
-    r.est_noisy_relmse =
-        cv_estimator_noisy_relmse(cv_analysis_estimator(cv_pass_loop_analysis(loop)));
+    const cv_estimator *e = cv_analysis_estimator(cv_pass_loop_analysis(loop));
+    r.est_noisy_relmse = cv_estimator_noisy_relmse(e);
+    cv_true_relse(cv_pass_loop_denoised(loop), &c->ref, 1, c->scratch);
+    r.tile_rank = cv_true_tile_rank_correlation(cv_estimator_error_map(e), c->scratch, c->ref.width,
+                                                c->ref.height, TILE_RANK_SIDE);
     r.met = goal_truth(&t, g) <= goal->max;
     r.oracle_spp = oracle;
     r.oracle_seconds = oracle_seconds;
@@ -407,7 +423,7 @@ static int run_scene(const options *opt, const cv_ref_paths *paths, const cv_ref
        * estimates. */
       r.seconds = r.oracle_seconds = render_seconds + r.denoise_seconds;
       fill_truths(&r, &t);
-      fill_estimates(&r, cv_analysis_estimator(a));
+      fill_estimates(&r, cv_analysis_estimator(a), cv_analysis_denoised(a), &c.ref, c.scratch);
       r.met = goal_truth(&t, g) <= value;
     }
     if ((rc = tve_add_row(res, &r))) break;
@@ -487,19 +503,65 @@ static void print_summary(const tve_results *res) {
   }
 }
 
+/* The geometric mean over scenes of the median spp / oracle, per goal
+ * (the issue's headline), after the table. */
+static void print_geomean(const tve_results *res) {
+  for (int g = 0; g < TVE_GOALS; g++) {
+    double log_sum = 0.0;
+    int scenes = 0;
+    for (size_t i = 0; i < res->count; i++) {
+      const tve_row *o = &res->rows[i];
+      if (o->kind != TVE_ORACLE || o->goal != g) continue;
+      double sr[256];
+      size_t n = 0;
+      for (size_t j = 0; j < res->count && n < 256; j++) {
+        const tve_row *r = &res->rows[j];
+        if (r->kind == TVE_STOP && r->goal == g && strcmp(r->scene, o->scene) == 0 &&
+            isfinite(r->spp_ratio))
+          sr[n++] = r->spp_ratio;
+      }
+      if (!n) continue;
+      log_sum += log(median(sr, n));
+      scenes++;
+    }
+    if (scenes)
+      printf("%s goals: geometric mean over %d scene(s) of the median spp / oracle: %.2f\n",
+             goal_names[g], scenes, exp(log_sum / scenes));
+  }
+}
+
+/* Per scene, the fixed series' estimate against the truth at 64 and 256
+ * spp: mean relMSE and p95 (estimated / true) and the error map's 16x16
+ * tile rank correlation. */
+static void print_estimates(const tve_results *res) {
+  printf(
+      "\n| scene | spp | relMSE est / true | p95 est / true | p95 se / est | tile rank corr |\n"
+      "|---|---|---|---|---|---|\n");
+  for (size_t i = 0; i < res->count; i++) {
+    const tve_row *r = &res->rows[i];
+    if (r->kind != TVE_FIXED || (r->spp != 64 && r->spp != 256)) continue;
+    printf("| %s | %u | %.2f | %.2f | %.2f | %.2f |\n", r->scene, r->spp,
+           r->est_relmse / r->true_relmse, r->est_p95 / r->true_p95, r->est_p95_se / r->est_p95,
+           r->tile_rank);
+  }
+}
+
 /* ---- arguments ---- */
 
 static void usage(FILE *f) {
   fprintf(f,
           "usage: time_vs_error [--scene NAME]... [--seeds N] [--size N] [--max-spp N]\n"
           "                     [--out DIR] [--cache DIR] [--scenes DIR] [--ref-spp N]\n"
-          "                     [--goal-cap N] [--quick] [--replot]\n"
+          "                     [--goal-cap N] [--aim X] [--confidence-z Z] [--quick]\n"
+          "                     [--replot]\n"
           "  --seeds N     goal-driven runs per scene and goal (default 5)\n"
           "  --size N      image side (default 128; other sizes render their references\n"
           "                into the cache on first use: at 512, minutes per scene)\n"
           "  --max-spp N   the fixed series' last count, a power of two >= 32 (default 4096)\n"
           "  --goal-cap N  the goal runs' sample cap (default 4 x --max-spp)\n"
           "  --ref-spp N   reference spp instead of the table's (own cache entry)\n"
+          "  --aim X, --confidence-z Z  the pass loop's aim and stop margin instead of\n"
+          "                its defaults (cv_pass_loop.h), to tune them\n"
           "  --quick       smoke run: cornell-box only unless --scene, 32x32, max spp 64,\n"
           "                1 seed, 1024-spp reference (each unless given)\n"
           "  --replot      no renders: the summary and the plots again from the CSV files\n"
@@ -545,6 +607,17 @@ static int parse_args(int argc, char **argv, options *o) {
       continue;
     } else if (strcmp(a, "--quick") == 0) {
       quick = 1;
+      continue;
+    } else if ((strcmp(a, "--aim") == 0 || strcmp(a, "--confidence-z") == 0) && v) {
+      char *end = NULL;
+      double d = strtod(argv[++i], &end);
+      int is_aim = a[2] == 'a';
+      if (end == v || *end || !(d > 0.0 && d <= (is_aim ? 1.0 : 10.0))) {
+        fprintf(stderr, "time_vs_error: %s must be a number in (0, %s], got '%s'\n", a,
+                is_aim ? "1" : "10", v);
+        return 2;
+      }
+      *(is_aim ? &o->aim : &o->confidence_z) = d;
       continue;
     } else if (strcmp(a, "--help") == 0 || strcmp(a, "-h") == 0) {
       usage(stdout);
@@ -621,6 +694,8 @@ int main(int argc, char **argv) {
     rc = tve_read_csv(&res, opt.out_dir, &err);
     if (rc == CV_OK) {
       print_summary(&res);
+      print_geomean(&res);
+      print_estimates(&res);
       rc = tve_write_plots(&res, opt.out_dir, &err);
     }
     if (rc) fprintf(stderr, "time_vs_error: %s\n", cv_error_format(&err, buf, sizeof buf));
@@ -675,6 +750,8 @@ int main(int argc, char **argv) {
     }
   }
   print_summary(&res);
+  print_geomean(&res);
+  print_estimates(&res);
   cv_error_clear(&err);
   if (tve_write_csv(&res, opt.out_dir, &err) || tve_write_plots(&res, opt.out_dir, &err)) {
     fprintf(stderr, "time_vs_error: %s\n", cv_error_format(&err, buf, sizeof buf));

@@ -36,6 +36,7 @@ typedef struct tve_row {
   int met;          /* the goal's true error within the goal: 0/1, -1 n/a */
   const char *stop; /* cv_stop_reason_name, or "" */
   double oracle_spp, oracle_seconds, spp_ratio, seconds_ratio; /* NAN: n/a */
+  double tile_rank; /* rank correlation of the error map's 16x16 tiles with the truth */
 } tve_row;
 
 #define TVE_CURVE_POINTS 41

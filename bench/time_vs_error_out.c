@@ -74,7 +74,7 @@ int tve_write_csv(const tve_results *res, const char *dir, cv_error *err) {
       "kind,scene,size,goal,goal_value,seed,pass,spp,seconds,render_seconds,denoise_seconds,"
       "estimate_seconds,true_noisy_relmse,true_noisy_p95,true_relmse,true_p95,true_p95_raw,"
       "est_noisy_relmse,est_relmse,est_relmse_se,est_p95,est_p95_se,met,stop,oracle_spp,"
-      "oracle_seconds,spp_ratio,seconds_ratio\n",
+      "oracle_seconds,spp_ratio,seconds_ratio,tile_rank\n",
       f);
   for (size_t i = 0; i < res->count; i++) {
     const tve_row *r = &res->rows[i];
@@ -97,6 +97,7 @@ int tve_write_csv(const tve_results *res, const char *dir, cv_error *err) {
     put_num(f, r->oracle_seconds);
     put_num(f, r->spp_ratio);
     put_num(f, r->seconds_ratio);
+    put_num(f, r->tile_rank);
     fputc('\n', f);
   }
   if ((rc = close_out(f, path, err))) return rc;
@@ -396,7 +397,9 @@ int tve_read_csv(tve_results *res, const char *dir, cv_error *err) {
   int rc = CV_OK, lineno = 0;
   while (rc == CV_OK && fgets(line, sizeof line, in)) {
     if (++lineno == 1) continue;
-    if (split(line, f, 40) != 28 || !static_scene(f[1])) {
+    /* 28 columns before tile_rank was added: such files still replot. */
+    int columns = split(line, f, 40);
+    if ((columns != 28 && columns != 29) || !static_scene(f[1])) {
       rc = cv_error_set(err, CV_EPARSE, path, lineno, "not a time_vs_error row");
       break;
     }
@@ -424,6 +427,7 @@ int tve_read_csv(tve_results *res, const char *dir, cv_error *err) {
     r.oracle_seconds = num(f[25]);
     r.spp_ratio = num(f[26]);
     r.seconds_ratio = num(f[27]);
+    r.tile_rank = columns > 28 ? num(f[28]) : NAN;
     if (tve_add_row(res, &r)) rc = cv_error_set(err, CV_ENOMEM, path, lineno, "out of memory");
   }
   fclose(in);

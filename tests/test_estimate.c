@@ -149,8 +149,8 @@ static void test_darkened_highlight(const char *denoiser) {
   ASSERT_OK(cv_analysis_run(a, &f, &err));
   double est = cv_estimator_relmse(cv_analysis_estimator(a), NULL);
   double truth = true_relmse(cv_analysis_denoised(a), mu);
-  printf("%-10s darkened highlight: estimated %.4e, true %.4e, ratio %.3f\n", denoiser, est,
-         truth, est / truth);
+  printf("%-10s darkened highlight: estimated %.4e, true %.4e, ratio %.3f\n", denoiser, est, truth,
+         est / truth);
   ASSERT_TRUE(est > 0.5 * truth && est < 3.0 * truth);
   cv_analysis_release(a);
   cv_film_free(&f);
@@ -183,9 +183,59 @@ static void test_params(void) {
   cv_analysis_release(a);
 }
 
+/* The standard errors say how far the estimate moves between noise
+ * draws: over DRAWS independent films, the spread of the mean relMSE and
+ * p95 estimates against the mean of their reported standard errors. The
+ * stop rule's margin is z of these, so a standard error several times too
+ * wide costs samples and one too narrow costs the goal. (Moving every
+ * kd-tree block by its standard error at once, the p95's before, was
+ * 2-4x the spread over seeds of real renders at 64 spp.) */
+#define DRAWS 16
+static void test_standard_errors(void) {
+  float *mu = malloc(3 * (size_t)W * H * sizeof *mu);
+  ASSERT_TRUE(mu != NULL);
+  double value[2][DRAWS], mean_se[2] = {0.0, 0.0};
+  for (int draw = 0; draw < DRAWS; draw++) {
+    rng_state = 5000u + (uint64_t)draw;
+    cv_film f;
+    make_film(&f, mu, 0.3, 64);
+    cv_analysis *a;
+    cv_error err = {0};
+    ASSERT_OK(cv_analysis_new(NULL, 0, &a, &err));
+    ASSERT_OK(cv_analysis_run(a, &f, &err));
+    const cv_estimator *e = cv_analysis_estimator(a);
+    double se[2];
+    value[0][draw] = cv_estimator_relmse(e, &se[0]);
+    value[1][draw] = cv_estimator_percentile(e, 0.95, &se[1]);
+    for (int k = 0; k < 2; k++) {
+      ASSERT_TRUE(isfinite(se[k]) && se[k] > 0.0);
+      mean_se[k] += se[k] / DRAWS;
+    }
+    cv_analysis_release(a);
+    cv_film_free(&f);
+  }
+  static const char *const names[2] = {"relMSE", "p95"};
+  for (int k = 0; k < 2; k++) {
+    double mean = 0.0, var = 0.0;
+    for (int d = 0; d < DRAWS; d++) mean += value[k][d] / DRAWS;
+    for (int d = 0; d < DRAWS; d++) var += (value[k][d] - mean) * (value[k][d] - mean);
+    double spread = sqrt(var / (DRAWS - 1)), ratio = spread / mean_se[k];
+    printf("standard errors: %s %.4e, spread over %d draws %.2e, mean se %.2e, spread / se %.2f\n",
+           names[k], mean, DRAWS, spread, mean_se[k], ratio);
+    /* With 16 draws the spread itself is known to about +-18%. */
+    if (!(ratio >= 0.5 && ratio <= 2.0))
+      CV_FAIL(
+          "%s: the spread over draws is %.2fx the reported standard error, not within "
+          "[0.5, 2]",
+          names[k], ratio);
+  }
+  free(mu);
+}
+
 int main(int argc, char **argv) {
   int accuracy = argc > 1 && strcmp(argv[1], "--accuracy") == 0;
   test_params();
+  test_standard_errors();
   for (const char *const *d = cv_denoiser_names(); *d; d++) {
     test_noise_free(*d);
     test_darkened_highlight(*d);

@@ -29,4 +29,13 @@ void cv_true_sort(double *v, size_t n);
  * closest ranks. */
 double cv_true_quantile(const double *sorted, size_t n, double p);
 
+/* The Spearman rank correlation, over tile x tile pixel tiles, of the
+ * estimated error (error_map: one value per pixel, cv_estimator_error_map)
+ * against the true one (relse: 3 per pixel, from cv_true_relse): how well
+ * the error map orders the tiles, which is what a sampler that spends
+ * samples by tile stands on. NAN for fewer than two tiles, a constant side
+ * or no memory. */
+double cv_true_tile_rank_correlation(const float *error_map, const double *relse, int width,
+                                     int height, int tile);
+
 #endif

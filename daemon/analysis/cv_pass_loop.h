@@ -9,8 +9,9 @@
  * first decision waits for min_decision_spp samples (METHOD.md 8: the
  * estimate is unreliable below 16 spp, below 64 for a denoiser that reads
  * the variance, as the built-in ones do); later pass sizes come from the
- * observed fall of the error with samples, aimed a little below the goal
- * so a job stops near it instead of a doubling past it. */
+ * observed fall of the error with samples, aimed just below the goal
+ * (the stop rule's upper bound at 0.95 of it) so a job stops near it
+ * instead of a doubling past it. */
 #ifndef CV_PASS_LOOP_H
 #define CV_PASS_LOOP_H
 
@@ -29,7 +30,7 @@ typedef struct cv_pass_loop_config {
   const char *denoiser;      /* NULL = the default */
   int threads;               /* denoise threads, 0 = all cores */
   uint32_t min_decision_spp; /* 0 = 64 */
-  double aim;                /* passes aim at aim * goal; 0 = 0.8 */
+  double aim;                /* passes aim at aim * goal; 0 = 0.95 */
   double confidence_z;       /* stop when value + z se <= goal; 0 = 2, < 0 = none */
 } cv_pass_loop_config;
 

@@ -6,6 +6,7 @@
 #include "cv_estimate.h"
 
 #include "cv_mixture.h"
+#include "cv_ncx2.h"
 #include "estimate_internal.h"
 
 #include <float.h>
@@ -54,12 +55,12 @@ struct cv_estimator {
   unsigned char *outlier;
   float *scale, *lambda;
   float *probe_in, *probe_out;
-  double *mix_s2, *mix_lambda; /* mixture inputs, reused for the +-1 se ones */
+  double *mix_s2, *mix_lambda; /* mixture inputs */
   float *error_map;            /* per pixel */
   cv__block *blocks;
   size_t num_blocks, num_outliers;
   double relmse, relmse_se, noisy_relmse;
-  cv_mixture *mix, *mix_lo, *mix_hi;
+  cv_mixture *mix;
 };
 
 int cv_estimator_new(cv_estimator **out, cv_error *err) {
@@ -74,9 +75,7 @@ int cv_estimator_new(cv_estimator **out, cv_error *err) {
 
 static void free_results(cv_estimator *e) {
   cv_mixture_free(e->mix);
-  cv_mixture_free(e->mix_lo);
-  cv_mixture_free(e->mix_hi);
-  e->mix = e->mix_lo = e->mix_hi = NULL;
+  e->mix = NULL;
   free(e->blocks);
   e->blocks = NULL;
   e->num_blocks = e->num_outliers = 0;
@@ -435,32 +434,105 @@ static void outlier_model(cv_estimator *e, size_t j) {
   e->lambda[j] = (float)lambda;
 }
 
-/* Builds the mixture from the model, each block's total shifted by
- * `shift` of its standard error (0: the estimate; -1, +1: its range). */
-static int build_mixture(cv_estimator *e, double shift, cv_mixture **out, cv_error *err) {
+/* A block's model with its total moved by `shift` standard errors: the
+ * variance part before (vp0) and after (vp), and the new lambda. */
+typedef struct block_shift {
+  double vp0, vp, lambda;
+} block_shift;
+
+static block_shift shift_block(const cv__block *b, double shift) {
+  block_shift s;
+  double total = block_total(b->mean_sure, b->mean_var), l0;
+  split_total(total, b->mean_var, &s.vp0, &l0);
+  double shifted = total + shift * b->se_sure;
+  split_total(shifted > 0.0 ? shifted : 0.0, b->mean_var, &s.vp, &s.lambda);
+  return s;
+}
+
+/* An entry's scale after its block moved (scale_block keeps the block's
+ * per-pixel shape: every scale moves by the same factor). */
+static double shifted_scale(const block_shift *s, double scale) {
+  return s->vp0 > 0.0 ? scale * (s->vp / s->vp0) : s->vp;
+}
+
+/* P(RelSE_j <= q) for an entry of scale s2 (0: exactly 0) and lambda. */
+static double entry_cdf(double s2, double lambda, double q) {
+  if (!(s2 > 0.0)) return q >= 0.0 ? 1.0 : 0.0;
+  return cv_ncx2_cdf(q / s2, lambda);
+}
+
+static int build_mixture(cv_estimator *e, cv_error *err) {
   size_t m = 3 * (size_t)e->width * (size_t)e->height;
   for (size_t j = 0; j < m; j++) {
     e->mix_s2[j] = e->scale[j];
     e->mix_lambda[j] = e->lambda[j];
   }
-  if (shift != 0.0)
-    for (size_t k = 0; k < e->num_blocks; k++) {
-      const cv__block *b = &e->blocks[k];
-      double total = block_total(b->mean_sure, b->mean_var), vp0, l0;
-      split_total(total, b->mean_var, &vp0, &l0);
-      double shifted = total + shift * b->se_sure, vp, lambda;
-      split_total(shifted > 0.0 ? shifted : 0.0, b->mean_var, &vp, &lambda);
-      double ratio = vp0 > 0.0 ? vp / vp0 : 0.0;
-      for (int y = b->y0; y < b->y1; y++)
-        for (int x = b->x0; x < b->x1; x++)
-          for (int c = 0; c < 3; c++) {
-            size_t j = 3 * ((size_t)y * (size_t)e->width + (size_t)x) + (size_t)c;
-            if (e->outlier[j]) continue;
-            e->mix_s2[j] = vp0 > 0.0 ? e->scale[j] * ratio : vp;
-            e->mix_lambda[j] = lambda;
-          }
-    }
-  return cv_mixture_new(e->mix_s2, e->mix_lambda, m, out, err);
+  return cv_mixture_new(e->mix_s2, e->mix_lambda, m, &e->mix, err);
+}
+
+/* How far one block's uncertainty moves the mixture's cdf at q: half the
+ * difference of its entries' cdf with the block's total one standard error
+ * up and one down, over all m entries. Measured on at most SE_SAMPLES of
+ * the block's entries, spread over its pixels and channels (it only sets
+ * a standard error). */
+#define SE_SAMPLES 96
+static double block_cdf_shift(const cv_estimator *e, const cv__block *b, double q, size_t m) {
+  block_shift up = shift_block(b, 1.0), down = shift_block(b, -1.0);
+  size_t bw = (size_t)(b->x1 - b->x0), entries = 3 * bw * (size_t)(b->y1 - b->y0);
+  size_t stride = entries / SE_SAMPLES;
+  if (stride < 1) stride = 1;
+  while (stride > 1 && stride % 3 == 0) stride++; /* every channel, not one */
+  double sum = 0.0;
+  size_t seen = 0;
+  for (size_t k = 0; k < entries; k += stride) {
+    size_t i = k / 3, c = k % 3;
+    size_t j = 3 * (((size_t)b->y0 + i / bw) * (size_t)e->width + (size_t)b->x0 + i % bw) + c;
+    if (e->outlier[j]) continue;
+    sum += entry_cdf(shifted_scale(&up, e->scale[j]), up.lambda, q) -
+           entry_cdf(shifted_scale(&down, e->scale[j]), down.lambda, q);
+    seen++;
+  }
+  return seen ? 0.5 * sum / (double)seen * (double)b->count / (double)m : 0.0;
+}
+
+/* The same for one outlier entry, whose total is taken as uncertain by
+ * 100% of itself (as in relmse_se): between 0 and twice its value. */
+static double outlier_cdf_shift(const cv_estimator *e, size_t j, double q, size_t m) {
+  double total = block_total(e->rel_sure[j], e->rel_var[j]), vp, lambda;
+  split_total(2.0 * total, e->rel_var[j], &vp, &lambda);
+  return 0.5 * (entry_cdf(vp, lambda, q) - 1.0) / (double)m;
+}
+
+/* The standard error of the quantile q by the delta method, with the
+ * blocks and the outliers uncertain independently of each other, as the
+ * mean's standard error has them: Var F(q) = sum of the squared cdf
+ * shifts, se(q) = sqrt(Var F(q)) / f(q), the density f from a central
+ * difference of the mixture's cdf. Moving every block at once instead (the
+ * range of two shifted mixtures) treats their errors as one: over seeds it
+ * was 2-3x the spread of the p95 estimate, and the stop rule's margin with
+ * it. */
+static double percentile_se(const cv_estimator *e, double q) {
+  if (!(q > 0.0) || !isfinite(q)) return 0.0;
+  size_t m = 3 * (size_t)e->width * (size_t)e->height;
+  double var = 0.0;
+  for (size_t k = 0; k < e->num_blocks; k++) {
+    double a = block_cdf_shift(e, &e->blocks[k], q, m);
+    var += a * a;
+  }
+  if (e->num_outliers)
+    for (size_t j = 0; j < m; j++)
+      if (e->outlier[j] == ENTRY_OUTLIER) {
+        double a = outlier_cdf_shift(e, j, q, m);
+        var += a * a;
+      }
+  /* The binned mixture's density can be flat over a narrow step: widen it
+   * until the cdf moves. */
+  for (double h = 0.05; h < 0.9; h *= 2.0) {
+    double f = (cv_mixture_cdf(e->mix, q * (1.0 + h)) - cv_mixture_cdf(e->mix, q * (1.0 - h))) /
+               (2.0 * h * q);
+    if (f > 0.0) return sqrt(var) / f;
+  }
+  return q; /* no density to be found near q: as uncertain as itself */
 }
 
 int cv_estimator_run(cv_estimator *e, const cv_film *film, const float *noise, cv_denoiser *d,
@@ -533,9 +605,7 @@ int cv_estimator_run(cv_estimator *e, const cv_film *film, const float *noise, c
   e->relmse = total / (double)m;
   e->relmse_se = sqrt(se2_sum) / (double)m;
 
-  rc = build_mixture(e, 0.0, &e->mix, err);
-  if (rc == CV_OK) rc = build_mixture(e, -1.0, &e->mix_lo, err);
-  if (rc == CV_OK) rc = build_mixture(e, 1.0, &e->mix_hi, err);
+  rc = build_mixture(e, err);
   if (rc) {
     free_results(e);
     return rc;
@@ -553,7 +623,7 @@ double cv_estimator_percentile(const cv_estimator *e, double p, double *se) {
   if (se) *se = NAN;
   if (!e || !e->have_run || !(p > 0.0 && p < 1.0)) return NAN;
   double q = cv_mixture_quantile(e->mix, p);
-  if (se) *se = 0.5 * fabs(cv_mixture_quantile(e->mix_hi, p) - cv_mixture_quantile(e->mix_lo, p));
+  if (se) *se = percentile_se(e, q);
   return q;
 }
 

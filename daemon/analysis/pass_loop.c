@@ -10,17 +10,28 @@
 #include <string.h>
 
 #define DEFAULT_MIN_DECISION_SPP 64
-#define DEFAULT_AIM 0.8
+/* Passes are planned for the stop rule's upper bound to land at this
+ * fraction of the goal: just below it, so one pass usually gets there.
+ * Aiming lower (0.8 before) adds its margin on top of the stop rule's
+ * own, and at the slopes of denoised errors (0.4-0.8) a 20% margin on the
+ * error is 30-75% more samples. A pass that lands just above the goal
+ * costs one short pass more (MIN_GROWTH), not a doubling. */
+#define DEFAULT_AIM 0.95
 #define DEFAULT_CONFIDENCE_Z 2.0
 /* A pass at least adds this fraction of the samples so far (a pass has a
  * fixed cost: the denoise and the estimate) and at most quadruples them
  * (the prediction is an extrapolation). */
 #define MIN_GROWTH 0.125
 #define MAX_GROWTH 4.0
-/* The fitted error slope d log E / d log n is kept in this range: variance
- * falls as 1/n (slope -1); a denoiser's bias falls more slowly, and noise
- * in two nearby estimates can fake anything. */
-#define MIN_SLOPE 0.25
+/* The error slope d log E / d log n the next pass is planned with: the
+ * fit over the recent passes, kept in this range. Variance falls as 1/n
+ * (slope 1); a denoiser's error falls more slowly (0.3-0.8 measured on the
+ * benchmark's scenes), and noise in two nearby estimates can fake
+ * anything. The floor is above the slowest slopes on purpose: a slope
+ * read too steep plans a pass too small, which costs one more analysis; a
+ * slope read too flat plans one too large, and samples past the goal are
+ * the cost the loop is there to avoid. */
+#define MIN_SLOPE 0.7
 #define MAX_SLOPE 1.5
 
 struct cv_pass_loop {
