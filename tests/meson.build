@@ -91,7 +91,8 @@ c_tests += [['test_goal', 'unit', [], 30]]
 c_tests += [['test_pass_loop', 'unit', [], 120]]
 # The estimator's accuracy criteria (issue 4) are not met yet: these run in
 # suite estimator-accuracy, which scripts/test.sh leaves out until they pass
-# (scripts/test-estimator-accuracy.sh runs them).
+# (scripts/test-estimator-accuracy.sh runs them). Their CI-sized forms
+# (--ci, suite accuracy-ci) are below the loop.
 c_tests += [['test_estimate_accuracy', 'estimator-accuracy', [reference_scenes_dep], 1500]]
 c_tests += [['test_stopping', 'estimator-accuracy', [reference_scenes_dep], 3000]]
 # A room lit through a gap: zero variances that are not exact (issue 13), in
@@ -105,12 +106,25 @@ c_tests += [['test_hdr_file', 'unit', [], 30]]
 exr_fixture_exe = executable('exr_fixture', 'exr_fixture.c', dependencies: [image_dep])
 test_env.set('CV_EXR_FIXTURE', exr_fixture_exe.full_path())
 
+c_test_exes = {}
 foreach t : c_tests
   exe = executable(t[0], t[0] + '.c', include_directories: test_inc,
     dependencies: [render_dep, image_dep, denoise_dep, ncx2_dep, estimate_dep, fixtures_dep] + t[2])
   test(t[0], exe, suite: t[1], env: test_env, timeout: t[3],
     workdir: meson.current_build_dir())
+  c_test_exes += {t[0]: exe}
 endforeach
+
+# The CI-sized forms of the two estimator-accuracy tests (issue 14): four
+# scenes, fewer seeds, bounds measured with margin (each file says what
+# and when), never rendering a reference. scripts/test.sh runs suite
+# accuracy-ci in the release build only, on its own after the other
+# suites (about 5 minutes with the machine shared, load 6); they skip in a
+# sanitizer build.
+test('test_estimate_accuracy_ci', c_test_exes['test_estimate_accuracy'], args: ['--ci'],
+  suite: 'accuracy-ci', env: test_env, timeout: 600, workdir: meson.current_build_dir())
+test('test_stopping_ci', c_test_exes['test_stopping'], args: ['--ci'],
+  suite: 'accuracy-ci', env: test_env, timeout: 1200, workdir: meson.current_build_dir())
 
 # The layering as a check (tests/check_includes.py): no file includes across
 # a boundary it must not cross; and the check itself finds planted ones.

@@ -28,6 +28,13 @@
  * others still run, and the test fails.
  *
  * `test_estimate_accuracy SCENE...` runs only the named scenes.
+ * `test_estimate_accuracy --ci` is the CI-sized form scripts/test.sh runs
+ * (suite accuracy-ci): four scenes that exercise different things, the
+ * same seeds and spp, and per-scene bounds set with margin around what the
+ * estimator measured (ci_scenes below): looser than the issue's where the
+ * estimator does not meet those yet, tight enough that an estimate 3x off
+ * fails. It never renders a reference (a stale one fails, naming
+ * scripts/update-references.sh).
  * `test_estimate_accuracy --update-references [--force] [SCENE...]`
  * rewrites the committed references whose key is stale (what
  * scripts/update-references.sh runs). */
@@ -74,15 +81,50 @@ typedef struct bounds {
   double lo, hi;
 } bounds;
 
-static bounds mean_bounds(uint32_t spp) {
+/* The CI form's scenes and bounds (--ci), on the median est/true over the
+ * seeds: mean relMSE at 16, 64 and 256 spp, p90/p95/p99 at 64 and 256 (the
+ * spp the issue's bounds cover). Scenes: the built-in box (area light,
+ * diffuse), the bunny (environment light, fine detail on an empty
+ * background), the room lit through a gap (zero variances that are luck;
+ * the estimate runs high) and the toy car (textured glTF PBR, transmission;
+ * its p99 runs low). Each range is the issue's (mean [0.7, 1.4], percentiles
+ * [0.75, 1.5]) widened to hold today's medians with a factor 1.5 to spare on
+ * both sides (min / 1.5, max x 1.5, rounded outwards to 0.05): an estimator
+ * that meets the issue passes, one 1.5x further from the truth than today
+ * fails, and so does an estimate over 3x the truth or under a third of it,
+ * except the gap room's p99, already 3.02x at 64 spp. Measured at commit ffc9e2f on
+ * 2026-12-20 (`meson test -C build test_estimate_accuracy -v`; the numbers
+ * are deterministic: same seeds, same renders), medians at 16/64/256 and
+ * 64/256 spp:
+ *   cornell-box     relMSE 1.29/1.35/1.34  p90 1.30/1.01  p95 1.45/1.06  p99 1.48/1.29
+ *   stanford-bunny  relMSE 0.70/1.04/1.12  p90 0.89/0.80  p95 0.98/0.87  p99 1.10/1.01
+ *   gap-room        relMSE 1.97/1.78/1.75  p90 1.28/1.06  p95 1.55/1.28  p99 3.02/2.22
+ *   toy-car         relMSE 0.94/0.96/0.98  p90 1.17/1.13  p95 0.96/0.93  p99 0.76/0.66 */
+typedef struct ci_scene {
+  const char *name;
+  bounds mean, pct[NUM_PCT];
+} ci_scene;
+
+/* {asserted, lo, hi} per metric: relMSE, then p90, p95, p99. */
+static const ci_scene ci_scenes[] = {
+    {"cornell-box", {1, 0.70, 2.05}, {{1, 0.65, 1.95}, {1, 0.70, 2.20}, {1, 0.75, 2.25}}},
+    {"stanford-bunny", {1, 0.45, 1.70}, {{1, 0.50, 1.50}, {1, 0.55, 1.50}, {1, 0.65, 1.65}}},
+    {"gap-room", {1, 0.70, 3.00}, {{1, 0.70, 1.95}, {1, 0.75, 2.35}, {1, 0.75, 4.55}}},
+    {"toy-car", {1, 0.60, 1.50}, {{1, 0.75, 1.80}, {1, 0.60, 1.50}, {1, 0.40, 1.50}}},
+};
+enum { NUM_CI_SCENES = sizeof ci_scenes / sizeof ci_scenes[0] };
+
+/* The bounds at spp: the CI scene's if ci, else the issue's. */
+static bounds mean_bounds(uint32_t spp, const ci_scene *ci) {
+  if (spp < 16) return (bounds){0, 0.0, 0.0};
+  if (ci) return ci->mean;
   if (spp >= 64) return (bounds){1, 0.8, 1.25};
-  if (spp >= 16) return (bounds){1, 0.7, 1.4};
-  return (bounds){0, 0.0, 0.0};
+  return (bounds){1, 0.7, 1.4};
 }
 
-static bounds pct_bounds(uint32_t spp) {
-  if (spp >= 64) return (bounds){1, 0.75, 1.5};
-  return (bounds){0, 0.0, 0.0};
+static bounds pct_bounds(uint32_t spp, const ci_scene *ci, int k) {
+  if (spp < 64) return (bounds){0, 0.0, 0.0};
+  return ci ? ci->pct[k] : (bounds){1, 0.75, 1.5};
 }
 
 static char failures[MAX_FAILURES][320];
@@ -188,7 +230,8 @@ static void print_header(void) {
 
 /* Runs one scene; returns 0 if it ran (pass or fail), 1 if its files are
  * missing (a failure, counted in main). */
-static int run_scene(const cv_ref_paths *paths, const cv_ref_scene *rs, double *seconds) {
+static int run_scene(const cv_ref_paths *paths, const cv_ref_scene *rs, const ci_scene *ci,
+                     double *seconds) {
   char buf[CV_ERROR_MESSAGE_MAX + 300];
   cv_error err = {0};
   cv_scene *scene = NULL;
@@ -269,13 +312,13 @@ static int run_scene(const cv_ref_paths *paths, const cv_ref_scene *rs, double *
       char cells[1 + NUM_PCT][64], ratio[1 + NUM_PCT][16], noisy[32];
       double se = NAN, est = cv_estimator_relmse(e, &se);
       ratios[s][0][seed - 1] = render_cell(rs->name, spp, seed, "relMSE", est, se, td.corrected,
-                                           mean_bounds(spp), ratio[0], sizeof ratio[0]);
+                                           mean_bounds(spp, ci), ratio[0], sizeof ratio[0]);
       snprintf(cells[0], sizeof cells[0], "%9.3e +- %7.1e / %9.3e", est, se, td.corrected);
       for (int k = 0; k < NUM_PCT; k++) {
         double pse = NAN, pest = cv_estimator_percentile(e, pct[k], &pse);
         ratios[s][1 + k][seed - 1] =
-            render_cell(rs->name, spp, seed, pct_names[k], pest, pse, td.p[k], pct_bounds(spp),
-                        ratio[1 + k], sizeof ratio[1 + k]);
+            render_cell(rs->name, spp, seed, pct_names[k], pest, pse, td.p[k],
+                        pct_bounds(spp, ci, k), ratio[1 + k], sizeof ratio[1 + k]);
         snprintf(cells[1 + k], sizeof cells[1 + k], "%9.3e +- %7.1e / %9.3e", pest, pse, td.p[k]);
       }
       /* The noisy image's own estimate (v is unbiased): a check on the film,
@@ -295,10 +338,10 @@ static int run_scene(const cv_ref_paths *paths, const cv_ref_scene *rs, double *
   /* The medians over the seeds, asserted. */
   for (int s = 0; s < NUM_SPPS; s++) {
     char cells[1 + NUM_PCT][16];
-    check_median(rs->name, spps[s], "relMSE", ratios[s][0], mean_bounds(spps[s]), cells[0],
+    check_median(rs->name, spps[s], "relMSE", ratios[s][0], mean_bounds(spps[s], ci), cells[0],
                  sizeof cells[0]);
     for (int k = 0; k < NUM_PCT; k++)
-      check_median(rs->name, spps[s], pct_names[k], ratios[s][1 + k], pct_bounds(spps[s]),
+      check_median(rs->name, spps[s], pct_names[k], ratios[s][1 + k], pct_bounds(spps[s], ci, k),
                    cells[1 + k], sizeof cells[1 + k]);
     printf("%-26s %4u median over %d seeds: relMSE %s  p90 %s  p95 %s  p99 %s\n", rs->name, spps[s],
            NUM_SEEDS, cells[0], cells[1], cells[2], cells[3]);
@@ -360,9 +403,13 @@ int main(int argc, char **argv) {
 #ifndef __OPTIMIZE__
   CV_SKIP("unoptimised build: the accuracy test runs in the release build");
 #endif
+  int ci = argc > 1 && strcmp(argv[1], "--ci") == 0;
+  if (ci && argc > 2) CV_FAIL("--ci runs its own scenes and takes no names");
+  /* The CI form must never spend an hour on a reference. */
+  if (ci) paths.never_render = 1;
   size_t n;
   const cv_ref_scene *all = cv_ref_scenes(&n);
-  for (int a = 1; a < argc; a++)
+  for (int a = 1 + ci; a < argc; a++)
     if (!cv_ref_scene_find(argv[a])) CV_FAIL("no scene called '%s'", argv[a]);
 
   double t0 = cv__monotonic_seconds(), work = 0.0;
@@ -377,13 +424,27 @@ int main(int argc, char **argv) {
       "agree: a check on the test itself). Both reported only. The bounds are asserted on the\n"
       "median ratio over the seeds (the 'median' rows).\n",
       SIDE, SIDE, NUM_SEEDS);
+  if (ci) {
+    printf(
+        "CI form (--ci): each scene's own bounds (ci_scenes), relMSE at 16-256 spp, the "
+        "percentiles at 64-256:\n");
+    for (int i = 0; i < NUM_CI_SCENES; i++) {
+      const ci_scene *c = &ci_scenes[i];
+      printf("  %-26s relMSE [%.2f, %.2f]", c->name, c->mean.lo, c->mean.hi);
+      for (int k = 0; k < NUM_PCT; k++)
+        printf("  %s [%.2f, %.2f]", pct_names[k], c->pct[k].lo, c->pct[k].hi);
+      printf("\n");
+    }
+  }
   print_header();
-  for (size_t i = 0; i < n; i++) {
-    int wanted = argc <= 1;
-    for (int a = 1; a < argc; a++) wanted |= strcmp(argv[a], all[i].name) == 0;
+  for (size_t i = 0; i < (ci ? (size_t)NUM_CI_SCENES : n); i++) {
+    const cv_ref_scene *rs = ci ? cv_ref_scene_find(ci_scenes[i].name) : &all[i];
+    if (!rs) CV_FAIL("ci_scenes names '%s', which is not a reference scene", ci_scenes[i].name);
+    int wanted = ci || argc <= 1;
+    for (int a = 1; a < argc; a++) wanted |= strcmp(argv[a], rs->name) == 0;
     if (!wanted) continue;
     double seconds = 0.0;
-    if (run_scene(&paths, &all[i], &seconds))
+    if (run_scene(&paths, rs, ci ? &ci_scenes[i] : NULL, &seconds))
       missing++;
     else
       ran++;

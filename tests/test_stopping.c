@@ -10,7 +10,18 @@
  * must be within the goal in at least 9 of 10 runs, and the median
  * true/goal at least 0.5 (it did not stop far too late). Prints every run.
  * Release builds only (a sanitizer build would take an hour); args: scene
- * names to run a subset. */
+ * names to run a subset.
+ *
+ * `test_stopping --ci` is the CI-sized form scripts/test.sh runs (suite
+ * accuracy-ci): four scenes (ci_scenes), seeds 1-5, the same goals. Its
+ * assertions are about safety and only loosely about lateness, so that a
+ * pass loop or standard errors that stop sooner, and still safely, keep
+ * passing: the true error within the goal in at least 4 of 5 runs per
+ * scene and goal, every run stopped by its goal (not the 4096-spp cap),
+ * and the median true/goal at least CI_MIN_MEDIAN (not absurdly late). It
+ * prints the spp at every stop, so the lateness bound can be checked again
+ * after such changes. It never renders a reference (a stale one fails,
+ * naming scripts/update-references.sh). */
 #include "cv_pass_loop.h"
 #include "cv_test.h"
 #include "reference_scenes.h"
@@ -22,10 +33,32 @@
 #include <string.h>
 #include <time.h>
 
-#define SEEDS 10
+#define SEEDS 10   /* the full form's seeds 1..SEEDS */
+#define CI_SEEDS 5 /* --ci: seeds 1..CI_SEEDS, the first of the full form's */
+#define MIN_MEDIAN 0.5
+/* --ci's lateness bound on the median true/goal: loose, so that stops
+ * nearer the oracle only pass more easily. Measured at commit ffc9e2f on
+ * 2026-12-20 (`test_stopping cornell-box stanford-bunny gap-room toy-car`:
+ * the full form; --ci's runs are its first five of each line, the same
+ * renders), median true/goal over seeds 1-5 (1-10), relMSE and p95 goals:
+ * cornell-box 0.56 (0.56) and 0.52 (0.50), stanford-bunny 0.64 (0.65) and
+ * 0.67 (0.69), gap-room 0.32 (0.32) and 0.44 (0.44), toy-car 0.79 (0.79)
+ * and 0.75 (0.73); all 80 runs within the goal, none at the cap. 0.2 is
+ * 1.6x below the lowest (the gap room, whose relMSE stops already come at
+ * about 3x the oracle's spp, bench/README.md): an error a fifth of the goal
+ * means several times the samples it needed. */
+#define CI_MIN_MEDIAN 0.2
 #define GOAL_FRACTION 0.7
 #define MAX_SPP 4096
 #define MAX_FAILURES 64
+
+/* The CI form's scenes: the built-in box (area light, diffuse), the bunny
+ * (environment light, fine detail on an empty background), the room lit
+ * through a gap (zero variances that are luck) and the toy car (textured
+ * glTF PBR; its stops come nearest the goal, so it is the first to show an
+ * unsafe stop). */
+static const char *const ci_scenes[] = {"cornell-box", "stanford-bunny", "gap-room", "toy-car"};
+enum { NUM_CI_SCENES = sizeof ci_scenes / sizeof ci_scenes[0] };
 
 static char failures[MAX_FAILURES][256];
 static int num_failures;
@@ -76,13 +109,26 @@ static int run_goal(const cv_scene *scene, const cv_render_settings *base, const
   return 0;
 }
 
-static void run_scene(const cv_ref_paths *paths, const cv_ref_scene *t) {
+/* The full form or the CI one. */
+typedef struct form {
+  int seeds;         /* seeds 1..seeds per goal */
+  double min_median; /* of true/goal */
+  int need_scene;    /* a missing scene file fails instead of being skipped */
+} form;
+
+/* Runs both goals on t; a goal fails when fewer than f->seeds - 1 runs end
+ * within it or the median true/goal is below f->min_median. */
+static void run_scene(const cv_ref_paths *paths, const cv_ref_scene *t, const form *f) {
+  int seeds = f->seeds;
   cv_scene *scene;
   cv_render_settings rs;
   cv_error err = {0};
   int rc = cv_ref_scene_load(paths, t, &scene, &rs, &err);
   if (rc == CV_ENOTFOUND) {
-    printf("%-26s skipped: %s\n", t->name, err.message);
+    printf("%-26s %s: %s\n", t->name, f->need_scene ? "MISSING" : "skipped", err.message);
+    if (f->need_scene && num_failures < MAX_FAILURES)
+      snprintf(failures[num_failures++], sizeof failures[0], "%s: missing: %s", t->name,
+               err.message);
     return;
   }
   ASSERT_OK(rc);
@@ -114,7 +160,7 @@ static void run_scene(const cv_ref_paths *paths, const cv_ref_scene *t) {
     double ratios[SEEDS];
     int within = 0;
     uint32_t spps[SEEDS];
-    for (int s = 0; s < SEEDS; s++) {
+    for (int s = 0; s < seeds; s++) {
       double truth;
       run_goal(scene, &rs, g, (uint64_t)(s + 1), &ref, scratch, &truth, &spps[s], &why);
       ratios[s] = truth / g->max;
@@ -127,20 +173,21 @@ static void run_scene(const cv_ref_paths *paths, const cv_ref_scene *t) {
       }
     }
     double sorted[SEEDS];
-    memcpy(sorted, ratios, sizeof sorted);
-    qsort(sorted, SEEDS, sizeof sorted[0], compare_doubles);
-    double median = 0.5 * (sorted[SEEDS / 2 - 1] + sorted[SEEDS / 2]);
-    int ok = within >= SEEDS - 1 && median >= 0.5;
+    memcpy(sorted, ratios, (size_t)seeds * sizeof sorted[0]);
+    qsort(sorted, (size_t)seeds, sizeof sorted[0], compare_doubles);
+    double median =
+        seeds % 2 ? sorted[seeds / 2] : 0.5 * (sorted[seeds / 2 - 1] + sorted[seeds / 2]);
+    int ok = within >= seeds - 1 && median >= f->min_median;
     printf("%-26s %-6s goal %.3e: within %2d/%d, median true/goal %.2f, spp", t->name,
-           k ? "p95" : "relmse", g->max, within, SEEDS, median);
-    for (int s = 0; s < SEEDS; s++) printf(" %u", spps[s]);
+           k ? "p95" : "relmse", g->max, within, seeds, median);
+    for (int s = 0; s < seeds; s++) printf(" %u", spps[s]);
     printf("; true/goal");
-    for (int s = 0; s < SEEDS; s++) printf(" %.2f", ratios[s]);
+    for (int s = 0; s < seeds; s++) printf(" %.2f", ratios[s]);
     printf("%s\n", ok ? "" : "   FAIL");
     if (!ok && num_failures < MAX_FAILURES)
       snprintf(failures[num_failures++], sizeof failures[0],
-               "%s %s: within the goal %d/%d (need %d), median true/goal %.2f (need >= 0.5)",
-               t->name, k ? "p95" : "relmse", within, SEEDS, SEEDS - 1, median);
+               "%s %s: within the goal %d/%d (need %d), median true/goal %.2f (need >= %.2f)",
+               t->name, k ? "p95" : "relmse", within, seeds, seeds - 1, median, f->min_median);
     fflush(stdout);
   }
   free(scratch);
@@ -161,10 +208,26 @@ int main(int argc, char **argv) {
   size_t count;
   const cv_ref_scene *all = cv_ref_scenes(&count);
   double t0 = (double)clock();
-  for (size_t i = 0; i < count; i++) {
-    int wanted = argc < 2;
-    for (int a = 1; a < argc; a++) wanted |= strcmp(argv[a], all[i].name) == 0;
-    if (wanted) run_scene(&paths, &all[i]);
+  const form full = {SEEDS, MIN_MEDIAN, 0}, ci = {CI_SEEDS, CI_MIN_MEDIAN, 1};
+  if (argc > 1 && strcmp(argv[1], "--ci") == 0) {
+    if (argc > 2) CV_FAIL("--ci runs its own scenes and takes no names");
+    /* The CI form must never spend an hour on a reference. */
+    paths.never_render = 1;
+    printf(
+        "CI form (--ci): seeds 1-%d; within the goal in at least %d of %d, median true/goal "
+        ">= %.2f\n",
+        CI_SEEDS, CI_SEEDS - 1, CI_SEEDS, CI_MIN_MEDIAN);
+    for (int i = 0; i < NUM_CI_SCENES; i++) {
+      const cv_ref_scene *t = cv_ref_scene_find(ci_scenes[i]);
+      if (!t) CV_FAIL("ci_scenes names '%s', which is not a reference scene", ci_scenes[i]);
+      run_scene(&paths, t, &ci);
+    }
+  } else {
+    for (size_t i = 0; i < count; i++) {
+      int wanted = argc < 2;
+      for (int a = 1; a < argc; a++) wanted |= strcmp(argv[a], all[i].name) == 0;
+      if (wanted) run_scene(&paths, &all[i], &full);
+    }
   }
   printf("cpu %.0f s\n", ((double)clock() - t0) / CLOCKS_PER_SEC);
   if (num_failures) {
