@@ -1,7 +1,9 @@
 /* bench_estimate.c: what the error estimate costs (`ninja -C build
  * bench-estimate`). The built-in Cornell box at 64 spp, rendered once; then,
  * for every denoiser, the best of four of: commit (the guides), execute
- * (the denoise itself), and the estimator (its probe denoises included),
+ * (the denoise itself), and the estimator (its probe denoises included,
+ * and the mean and the p90, p95, p99 and a p95 goal with their standard
+ * errors, as the pass loop asks them after every pass),
  * in ms per megapixel, and the share of a 64-spp pass that denoise +
  * estimate take beside the render. Prints figures; asserts nothing. */
 #include "cv_analysis.h"
@@ -64,7 +66,14 @@ int main(int argc, char **argv) {
       if (cv_denoiser_execute(d, film.color, out)) return 1;
       double c = cv__monotonic_seconds();
       if (cv_estimator_run(e, &film, NULL, d, out, &err)) return 1;
+      /* What the pass loop asks of every estimate (its pass record and a
+       * p95 goal): the percentiles' standard errors are computed here. */
+      double se, sink = cv_estimator_relmse(e, &se);
+      static const double asked[] = {0.90, 0.95, 0.99, 0.95};
+      for (size_t k = 0; k < sizeof asked / sizeof asked[0]; k++)
+        sink += cv_estimator_percentile(e, asked[k], &se) + se;
       double dd = cv__monotonic_seconds();
+      if (!(sink >= 0.0)) return 1;
       if (b - a < best_commit) best_commit = b - a;
       if (c - b < best_exec) best_exec = c - b;
       if (dd - c < best_est) best_est = dd - c;
