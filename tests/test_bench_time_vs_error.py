@@ -17,7 +17,7 @@ COLUMNS = (
     "kind,scene,size,goal,goal_value,seed,pass,spp,seconds,render_seconds,denoise_seconds,"
     "estimate_seconds,true_noisy_relmse,true_noisy_p95,true_relmse,true_p95,true_p95_raw,"
     "est_noisy_relmse,est_relmse,est_relmse_se,est_p95,est_p95_se,met,stop,oracle_spp,"
-    "oracle_seconds,spp_ratio,seconds_ratio").split(",")
+    "oracle_seconds,spp_ratio,seconds_ratio,tile_rank").split(",")
 # Measured in every fixed run (and every pass of a goal run).
 MEASURED = ["seconds", "render_seconds", "denoise_seconds", "estimate_seconds",
             "true_noisy_relmse", "true_noisy_p95", "true_relmse", "true_p95", "true_p95_raw",
@@ -64,7 +64,9 @@ def main():
         if [int(r["spp"]) for r in fixed] != [16, 32, 64]:
             fail("fixed rows at %s spp, expected 16, 32, 64" % [r["spp"] for r in fixed])
         for r in fixed:
-            finite(r, MEASURED, "fixed %s spp" % r["spp"])
+            finite(r, MEASURED + ["tile_rank"], "fixed %s spp" % r["spp"])
+            if not -1.0 <= float(r["tile_rank"]) <= 1.0:
+                fail("fixed %s spp: tile_rank %s is not a correlation" % (r["spp"], r["tile_rank"]))
         for r in (r for r in rows if r["kind"] == "pass"):
             finite(r, MEASURED + ["goal_value"], "pass %s of %s" % (r["pass"], r["goal"]))
         oracles = [r for r in rows if r["kind"] == "oracle"]
@@ -96,6 +98,15 @@ def main():
                              stderr=subprocess.STDOUT, text=True, timeout=60)
         if run.returncode != 0:
             fail("--replot exited %d: %s" % (run.returncode, run.stdout))
+        # A file from before the tile_rank column still replots.
+        with open(os.path.join(out, "time_vs_error.csv")) as f:
+            lines = f.read().splitlines()
+        with open(os.path.join(out, "time_vs_error.csv"), "w") as f:
+            f.write("\n".join(line.rsplit(",", 1)[0] for line in lines) + "\n")
+        run = subprocess.run([exe, "--replot", "--out", out], stdout=subprocess.PIPE,
+                             stderr=subprocess.STDOUT, text=True, timeout=60)
+        if run.returncode != 0:
+            fail("--replot of a 28-column file exited %d: %s" % (run.returncode, run.stdout))
     print("1 passed, 0 failed")
 
 
