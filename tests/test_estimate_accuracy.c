@@ -1,5 +1,5 @@
 /* test_estimate_accuracy.c: the error estimator (daemon/analysis/cv_estimate.h)
- * against the true error, on the 9 reference scenes (tests/reference_scenes.h).
+ * against the true error, on the reference scenes (tests/reference_scenes.h).
  *
  * For every scene and each of NUM_SEEDS seeds, one sample sequence at
  * 128x128: [0,4), then [4,16) merged in, then 64 and 256 spp. Each film is
@@ -13,7 +13,9 @@
  *     is: where it is large, the true percentiles are a little high).
  * Acceptance (the issue's bounds): estimated / true mean relMSE in
  * [0.8, 1.25] at 64 and 256 spp and in [0.7, 1.4] at 16 spp; p90, p95, p99
- * in [0.75, 1.5] at 64 spp and above; 4 spp is reported only. The bounds
+ * in [0.75, 1.5] at 64 spp and above; 4 spp is reported only; the error
+ * map's rank correlation over 16x16 tiles (cv_true_tile_rank_correlation)
+ * at least 0.8 at 64 spp (the last column of each row). The bounds
  * are checked on the median ratio over the seeds: one render's ratio is
  * itself a noisy number (on the Cornell box at 64 spp it ranges 1.1-1.6
  * over three seeds), and the median says what the estimator does on that
@@ -67,6 +69,9 @@
 #define REL_EPS CV_TRUE_REL_EPS
 #define CACHE_DIR "reference-cache" /* the working dir is the build's tests/ */
 #define MAX_FAILURES 512
+#define TILE_SIDE 16 /* the error map's tiles for its rank correlation */
+/* The issue's bound on that correlation at 64 spp (the full form's). */
+#define TILE_RANK_MIN 0.8
 
 static const uint32_t spps[] = {4, 16, 64, 256};
 enum { NUM_SPPS = sizeof spps / sizeof spps[0] };
@@ -99,18 +104,24 @@ typedef struct bounds {
  *   cornell-box     relMSE 1.29/1.35/1.34  p90 1.30/1.01  p95 1.45/1.06  p99 1.48/1.29
  *   stanford-bunny  relMSE 0.70/1.04/1.12  p90 0.89/0.80  p95 0.98/0.87  p99 1.10/1.01
  *   gap-room        relMSE 1.97/1.78/1.75  p90 1.28/1.06  p95 1.55/1.28  p99 3.02/2.22
- *   toy-car         relMSE 0.94/0.96/0.98  p90 1.17/1.13  p95 0.96/0.93  p99 0.76/0.66 */
+ *   toy-car         relMSE 0.94/0.96/0.98  p90 1.17/1.13  p95 0.96/0.93  p99 0.76/0.66
+ * The error map's 16x16 tile rank correlation at 64 spp (the issue wants
+ * 0.8; the full form asserts that), median over the seeds at commit
+ * b34ae73: cornell-box 0.72, stanford-bunny 0.97, gap-room 0.62, toy-car
+ * 0.87; each CI floor is about 0.2 below (0.50, 0.75, 0.40, 0.65), where a
+ * map that orders the 64 tiles at random sits near 0 (+-0.13). */
 typedef struct ci_scene {
   const char *name;
   bounds mean, pct[NUM_PCT];
+  double tile_rank_min; /* the error map's 16x16 tile rank correlation at 64 spp */
 } ci_scene;
 
 /* {asserted, lo, hi} per metric: relMSE, then p90, p95, p99. */
 static const ci_scene ci_scenes[] = {
-    {"cornell-box", {1, 0.70, 2.05}, {{1, 0.65, 1.95}, {1, 0.70, 2.20}, {1, 0.75, 2.25}}},
-    {"stanford-bunny", {1, 0.45, 1.70}, {{1, 0.50, 1.50}, {1, 0.55, 1.50}, {1, 0.65, 1.65}}},
-    {"gap-room", {1, 0.70, 3.00}, {{1, 0.70, 1.95}, {1, 0.75, 2.35}, {1, 0.75, 4.55}}},
-    {"toy-car", {1, 0.60, 1.50}, {{1, 0.75, 1.80}, {1, 0.60, 1.50}, {1, 0.40, 1.50}}},
+    {"cornell-box", {1, 0.70, 2.05}, {{1, 0.65, 1.95}, {1, 0.70, 2.20}, {1, 0.75, 2.25}}, 0.50},
+    {"stanford-bunny", {1, 0.45, 1.70}, {{1, 0.50, 1.50}, {1, 0.55, 1.50}, {1, 0.65, 1.65}}, 0.75},
+    {"gap-room", {1, 0.70, 3.00}, {{1, 0.70, 1.95}, {1, 0.75, 2.35}, {1, 0.75, 4.55}}, 0.40},
+    {"toy-car", {1, 0.60, 1.50}, {{1, 0.75, 1.80}, {1, 0.60, 1.50}, {1, 0.40, 1.50}}, 0.65},
 };
 enum { NUM_CI_SCENES = sizeof ci_scenes / sizeof ci_scenes[0] };
 
@@ -159,21 +170,24 @@ static double render_cell(const char *scene, uint32_t spp, int seed, const char 
 
 static int compare_doubles(const void *a, const void *b);
 
+/* The median of one value over the seeds (NAN if any is not finite). */
+static double median_of(const double values[NUM_SEEDS]) {
+  double sorted[NUM_SEEDS];
+  for (int k = 0; k < NUM_SEEDS; k++) {
+    if (!isfinite(values[k])) return NAN;
+    sorted[k] = values[k];
+  }
+  qsort(sorted, NUM_SEEDS, sizeof sorted[0], compare_doubles);
+  return NUM_SEEDS % 2 ? sorted[NUM_SEEDS / 2]
+                       : 0.5 * (sorted[NUM_SEEDS / 2 - 1] + sorted[NUM_SEEDS / 2]);
+}
+
 /* The median of the seeds' ratios against b: writes its cell and records a
  * failure naming every seed's ratio. A seed without a ratio (the true
  * value not positive) makes the median n/a, which fails. */
 static void check_median(const char *scene, uint32_t spp, const char *what,
                          const double ratios[NUM_SEEDS], bounds b, char *cell, size_t size) {
-  double sorted[NUM_SEEDS];
-  int finite = 1;
-  for (int k = 0; k < NUM_SEEDS; k++) {
-    sorted[k] = ratios[k];
-    finite &= isfinite(ratios[k]);
-  }
-  qsort(sorted, NUM_SEEDS, sizeof sorted[0], compare_doubles);
-  double median = NUM_SEEDS % 2 ? sorted[NUM_SEEDS / 2]
-                                : 0.5 * (sorted[NUM_SEEDS / 2 - 1] + sorted[NUM_SEEDS / 2]);
-  if (!finite) median = NAN;
+  double median = median_of(ratios);
   int ok = isfinite(median) && (!b.asserted || (median >= b.lo && median <= b.hi));
   if (isfinite(median))
     snprintf(cell, size, "%5.2f%c", median, ok ? (b.asserted ? ' ' : '.') : '*');
@@ -222,10 +236,11 @@ static truth true_error(const float *x, const cv_reference *ref, double *scratch
 /* ---- one scene ---- */
 
 static void print_header(void) {
-  printf("%-26s %4s %s | %-27s %6s | %-27s %6s | %-27s %6s | %-27s %6s | %6s %6s %5s %5s %5s\n",
-         "scene", "spp", "s", "relMSE est +- se / true", "ratio", "p90 est +- se / true", "ratio",
-         "p95 est +- se / true", "ratio", "p99 est +- se / true", "ratio", "blocks", "outl",
-         "refN%", "nEst", "nChk");
+  printf(
+      "%-26s %4s %s | %-27s %6s | %-27s %6s | %-27s %6s | %-27s %6s | %6s %6s %5s %5s %5s | %5s\n",
+      "scene", "spp", "s", "relMSE est +- se / true", "ratio", "p90 est +- se / true", "ratio",
+      "p95 est +- se / true", "ratio", "p99 est +- se / true", "ratio", "blocks", "outl", "refN%",
+      "nEst", "nChk", "rank");
 }
 
 /* Runs one scene; returns 0 if it ran (pass or fail), 1 if its files are
@@ -267,9 +282,12 @@ static int run_scene(const cv_ref_paths *paths, const cv_ref_scene *rs, const ci
   if (rc) CV_FAIL("cv_analysis_new: %s", cv_error_format(&err, buf, sizeof buf));
   /* ratios[spp][what][seed], NAN where a render failed */
   double ratios[NUM_SPPS][1 + NUM_PCT][NUM_SEEDS];
+  double ranks[NUM_SPPS][NUM_SEEDS]; /* the error map's tile rank correlation */
   for (int s = 0; s < NUM_SPPS; s++)
-    for (int k = 0; k <= NUM_PCT; k++)
-      for (int seed = 0; seed < NUM_SEEDS; seed++) ratios[s][k][seed] = NAN;
+    for (int seed = 0; seed < NUM_SEEDS; seed++) {
+      ranks[s][seed] = NAN;
+      for (int k = 0; k <= NUM_PCT; k++) ratios[s][k][seed] = NAN;
+    }
   st.threads = 0;
   for (int seed = 1; seed <= NUM_SEEDS; seed++) {
     st.seed = (uint32_t)seed;
@@ -308,6 +326,10 @@ static int run_scene(const cv_ref_paths *paths, const cv_ref_scene *rs, const ci
       truth tn = true_error(film.color, &ref, scratch);
       truth td = true_error(denoised, &ref, scratch);
       cv_film_free(&film);
+      cv_true_relse(denoised, &ref, 1, scratch);
+      double rank =
+          cv_true_tile_rank_correlation(cv_estimator_error_map(e), scratch, SIDE, SIDE, TILE_SIDE);
+      ranks[s][seed - 1] = rank;
 
       char cells[1 + NUM_PCT][64], ratio[1 + NUM_PCT][16], noisy[32];
       double se = NAN, est = cv_estimator_relmse(e, &se);
@@ -327,10 +349,10 @@ static int run_scene(const cv_ref_paths *paths, const cv_ref_scene *rs, const ci
       snprintf(noisy, sizeof noisy, "%5.2f %5.2f",
                tn.corrected > 0.0 ? noisy_est / tn.corrected : (double)NAN,
                tn.corrected > 0.0 ? noisy_v / tn.corrected : (double)NAN);
-      printf("%-26s %4u %d | %s %s | %s %s | %s %s | %s %s | %6zu %6zu %5.1f %s\n", rs->name, spp,
-             seed, cells[0], ratio[0], cells[1], ratio[1], cells[2], ratio[2], cells[3], ratio[3],
-             cv_estimator_blocks(e), cv_estimator_outliers(e),
-             td.raw > 0.0 ? 100.0 * ref_noise / td.raw : 0.0, noisy);
+      printf("%-26s %4u %d | %s %s | %s %s | %s %s | %s %s | %6zu %6zu %5.1f %s | %5.2f\n",
+             rs->name, spp, seed, cells[0], ratio[0], cells[1], ratio[1], cells[2], ratio[2],
+             cells[3], ratio[3], cv_estimator_blocks(e), cv_estimator_outliers(e),
+             td.raw > 0.0 ? 100.0 * ref_noise / td.raw : 0.0, noisy, rank);
       fflush(stdout);
     }
     cv_moments_free(&m);
@@ -343,8 +365,19 @@ static int run_scene(const cv_ref_paths *paths, const cv_ref_scene *rs, const ci
     for (int k = 0; k < NUM_PCT; k++)
       check_median(rs->name, spps[s], pct_names[k], ratios[s][1 + k], pct_bounds(spps[s], ci, k),
                    cells[1 + k], sizeof cells[1 + k]);
-    printf("%-26s %4u median over %d seeds: relMSE %s  p90 %s  p95 %s  p99 %s\n", rs->name, spps[s],
-           NUM_SEEDS, cells[0], cells[1], cells[2], cells[3]);
+    double rank = median_of(ranks[s]);
+    /* The sampler that spends samples by tile stands on the map's order:
+     * asserted at 64 spp, where it starts to decide. */
+    double rank_min = ci ? ci->tile_rank_min : TILE_RANK_MIN;
+    int rank_bad = spps[s] == 64 && !(rank >= rank_min);
+    if (rank_bad)
+      fail("%-26s %4u spp: the error map's %dx%d tile rank correlation, median %.2f, is below %.2f",
+           rs->name, spps[s], TILE_SIDE, TILE_SIDE, rank, rank_min);
+    printf("%-26s %4u median over %d seeds: relMSE %s  p90 %s  p95 %s  p99 %s  tile rank %5.2f%s\n",
+           rs->name, spps[s], NUM_SEEDS, cells[0], cells[1], cells[2], cells[3], rank,
+           spps[s] != 64 ? "."
+           : rank_bad    ? "*"
+                         : " ");
   }
   cv_analysis_release(a);
   free(denoised);
