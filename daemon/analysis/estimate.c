@@ -508,9 +508,10 @@ static double outlier_cdf_shift(const cv_estimator *e, size_t j, double q, size_
  * mean's standard error has them: Var F(q) = sum of the squared cdf
  * shifts, se(q) = sqrt(Var F(q)) / f(q), the density f from a central
  * difference of the mixture's cdf. Moving every block at once instead (the
- * range of two shifted mixtures) treats their errors as one: over seeds it
- * was 2-3x the spread of the p95 estimate, and the stop rule's margin with
- * it. */
+ * range of two shifted mixtures, before) treats their errors as one: at 64
+ * spp it was 2-4x the spread of the p95 estimate over seeds, and so was
+ * the stop rule's margin (bench-time-vs-error: p95 goals stopped at 2-13x
+ * the oracle's samples, now 1.3-3.8x). */
 static double percentile_se(const cv_estimator *e, double q) {
   if (!(q > 0.0) || !isfinite(q)) return 0.0;
   size_t m = 3 * (size_t)e->width * (size_t)e->height;
