@@ -80,19 +80,23 @@ static double load_average(void) {
 
 /* ---- true errors ---- */
 
-/* The true errors of one image: noisy (the film's colour) and denoised. */
+/* The true errors of one image: noisy (the film's colour) and denoised;
+ * and how well the estimator's error map ranks the 16x16 tiles of the
+ * denoised image's corrected RelSE. */
 typedef struct truths {
-  double noisy_relmse, noisy_p95, relmse, p95, p95_raw;
+  double noisy_relmse, noisy_p95, relmse, p95, p95_raw, tile_rank;
 } truths;
 
-static truths measure(const float *noisy, const float *denoised, const cv_reference *ref,
-                      double *scratch) {
+static truths measure(const float *noisy, const float *denoised, const float *error_map,
+                      const cv_reference *ref, double *scratch) {
   size_t n = (size_t)ref->width * (size_t)ref->height * 3;
   truths t;
   t.noisy_relmse = cv_true_relse(noisy, ref, 1, scratch);
   cv_true_sort(scratch, n);
   t.noisy_p95 = cv_true_quantile(scratch, n, 0.95);
   t.relmse = cv_true_relse(denoised, ref, 1, scratch);
+  t.tile_rank =
+      cv_true_tile_rank_correlation(error_map, scratch, ref->width, ref->height, TILE_RANK_SIDE);
   cv_true_sort(scratch, n);
   t.p95 = cv_true_quantile(scratch, n, 0.95);
   cv_true_relse(denoised, ref, 0, scratch);
@@ -109,6 +113,7 @@ static void fill_truths(tve_row *r, const truths *t) {
   r->true_relmse = t->relmse;
   r->true_p95 = t->p95;
   r->true_p95_raw = t->p95_raw;
+  r->tile_rank = t->tile_rank;
 }
 
 static tve_row blank_row(tve_kind kind, const char *scene, int size) {
@@ -126,16 +131,10 @@ static tve_row blank_row(tve_kind kind, const char *scene, int size) {
   return r;
 }
 
-/* The estimates, and how well the error map ranks the 16x16 tiles (its
- * denoised image's corrected true RelSE computed again into scratch). */
-static void fill_estimates(tve_row *r, const cv_estimator *e, const float *denoised,
-                           const cv_reference *ref, double *scratch) {
+static void fill_estimates(tve_row *r, const cv_estimator *e) {
   r->est_relmse = cv_estimator_relmse(e, &r->est_relmse_se);
   r->est_p95 = cv_estimator_percentile(e, 0.95, &r->est_p95_se);
   r->est_noisy_relmse = cv_estimator_noisy_relmse(e);
-  cv_true_relse(denoised, ref, 1, scratch);
-  r->tile_rank = cv_true_tile_rank_correlation(cv_estimator_error_map(e), scratch, ref->width,
-                                               ref->height, TILE_RANK_SIDE);
 }
 
 /* ---- one scene ---- */
@@ -207,7 +206,8 @@ static int fixed_series(scene_ctx *c, const uint32_t *spps, int count, uint32_t 
       cv_film_free(&film);
       break;
     }
-    truths t = measure(film.color, cv_analysis_denoised(a), &c->ref, c->scratch);
+    truths t = measure(film.color, cv_analysis_denoised(a),
+                       cv_estimator_error_map(cv_analysis_estimator(a)), &c->ref, c->scratch);
     tve_row r = blank_row(TVE_FIXED, c->rs->name, c->opt->size);
     r.seed = FIXED_SEED;
     r.spp = spps[i];
@@ -215,7 +215,7 @@ static int fixed_series(scene_ctx *c, const uint32_t *spps, int count, uint32_t 
     r.denoise_seconds = cv_analysis_denoise_seconds(a);
     r.estimate_seconds = cv_analysis_estimate_seconds(a);
     fill_truths(&r, &t);
-    fill_estimates(&r, cv_analysis_estimator(a), cv_analysis_denoised(a), &c->ref, c->scratch);
+    fill_estimates(&r, cv_analysis_estimator(a));
     for (int g = 0; g < TVE_GOALS; g++) err_at[g][i] = goal_truth(&t, g);
     if ((rc = tve_add_row(c->res, &r))) break;
     if (spps[i] == curve_spp) {
@@ -304,8 +304,9 @@ static int goal_run(scene_ctx *c, int g, const cv_goal *goal, uint64_t seed, dou
     const cv_pass_record *h;
     size_t n = cv_pass_loop_history(loop, &h);
     const cv_pass_record *pr = &h[n - 1];
-    truths t =
-        measure(cv_pass_loop_film(loop)->color, cv_pass_loop_denoised(loop), &c->ref, c->scratch);
+    const cv_estimator *e = cv_analysis_estimator(cv_pass_loop_analysis(loop));
+    truths t = measure(cv_pass_loop_film(loop)->color, cv_pass_loop_denoised(loop),
+                       cv_estimator_error_map(e), &c->ref, c->scratch);
     tve_row r = blank_row(TVE_PASS, c->rs->name, c->opt->size);
     r.goal = g;
     r.goal_value = goal->max;
@@ -321,11 +322,7 @@ static int goal_run(scene_ctx *c, int g, const cv_goal *goal, uint64_t seed, dou
     r.est_relmse_se = pr->relmse_se;
     r.est_p95 = pr->p95;
     r.est_p95_se = pr->p95_se;
-    const cv_estimator *e = cv_analysis_estimator(cv_pass_loop_analysis(loop));
     r.est_noisy_relmse = cv_estimator_noisy_relmse(e);
-    cv_true_relse(cv_pass_loop_denoised(loop), &c->ref, 1, c->scratch);
-    r.tile_rank = cv_true_tile_rank_correlation(cv_estimator_error_map(e), c->scratch, c->ref.width,
-                                                c->ref.height, TILE_RANK_SIDE);
     r.met = goal_truth(&t, g) <= goal->max;
     r.oracle_spp = oracle;
     r.oracle_seconds = oracle_seconds;
@@ -413,7 +410,8 @@ static int run_scene(const options *opt, const cv_ref_paths *paths, const cv_ref
       double render_seconds = 0.0;
       uint32_t check = (uint32_t)ceil(oracle);
       if ((rc = render_and_analyse(&c, a, check, FIXED_SEED, &film, &render_seconds, err))) break;
-      truths t = measure(film.color, cv_analysis_denoised(a), &c.ref, c.scratch);
+      truths t = measure(film.color, cv_analysis_denoised(a),
+                         cv_estimator_error_map(cv_analysis_estimator(a)), &c.ref, c.scratch);
       cv_film_free(&film);
       r.spp = check;
       r.render_seconds = render_seconds;
@@ -423,7 +421,7 @@ static int run_scene(const options *opt, const cv_ref_paths *paths, const cv_ref
        * estimates. */
       r.seconds = r.oracle_seconds = render_seconds + r.denoise_seconds;
       fill_truths(&r, &t);
-      fill_estimates(&r, cv_analysis_estimator(a), cv_analysis_denoised(a), &c.ref, c.scratch);
+      fill_estimates(&r, cv_analysis_estimator(a));
       r.met = goal_truth(&t, g) <= value;
     }
     if ((rc = tve_add_row(res, &r))) break;
@@ -465,6 +463,10 @@ static void print_summary(const tve_results *res) {
       "\n| scene | goal | oracle spp (check) | stop spp median | spp / oracle median "
       "[range] | s / oracle median [range] | true <= goal | stopped by the goal |\n"
       "|---|---|---|---|---|---|---|---|\n");
+  /* Per goal, the sum of log(median spp / oracle) over the scenes: the
+   * issue's headline, their geometric mean, after the table. */
+  double log_sum[TVE_GOALS] = {0.0};
+  int scenes[TVE_GOALS] = {0};
   for (size_t i = 0; i < res->count; i++) {
     const tve_row *o = &res->rows[i];
     if (o->kind != TVE_ORACLE) continue;
@@ -497,37 +499,19 @@ static void print_summary(const tve_results *res) {
       lo_t = fmin(lo_t, tr[k]);
       hi_t = fmax(hi_t, tr[k]);
     }
+    double spp_ratio = median(sr, n);
     printf("| %s | %s | %s | %.0f | %.2f [%.2f, %.2f] | %.2f [%.2f, %.2f] | %zu/%zu | %zu/%zu |\n",
-           o->scene, goal, check, median(sp, n), median(sr, n), lo_s, hi_s, median(tr, n), lo_t,
-           hi_t, within, n, by_goal, n);
-  }
-}
-
-/* The geometric mean over scenes of the median spp / oracle, per goal
- * (the issue's headline), after the table. */
-static void print_geomean(const tve_results *res) {
-  for (int g = 0; g < TVE_GOALS; g++) {
-    double log_sum = 0.0;
-    int scenes = 0;
-    for (size_t i = 0; i < res->count; i++) {
-      const tve_row *o = &res->rows[i];
-      if (o->kind != TVE_ORACLE || o->goal != g) continue;
-      double sr[256];
-      size_t n = 0;
-      for (size_t j = 0; j < res->count && n < 256; j++) {
-        const tve_row *r = &res->rows[j];
-        if (r->kind == TVE_STOP && r->goal == g && strcmp(r->scene, o->scene) == 0 &&
-            isfinite(r->spp_ratio))
-          sr[n++] = r->spp_ratio;
-      }
-      if (!n) continue;
-      log_sum += log(median(sr, n));
-      scenes++;
+           o->scene, goal, check, median(sp, n), spp_ratio, lo_s, hi_s, median(tr, n), lo_t, hi_t,
+           within, n, by_goal, n);
+    if (isfinite(spp_ratio)) {
+      log_sum[o->goal] += log(spp_ratio);
+      scenes[o->goal]++;
     }
-    if (scenes)
-      printf("%s goals: geometric mean over %d scene(s) of the median spp / oracle: %.2f\n",
-             goal_names[g], scenes, exp(log_sum / scenes));
   }
+  for (int g = 0; g < TVE_GOALS; g++)
+    if (scenes[g])
+      printf("%s goals: geometric mean over %d scene(s) of the median spp / oracle: %.2f\n",
+             goal_names[g], scenes[g], exp(log_sum[g] / scenes[g]));
 }
 
 /* Per scene, the fixed series' estimate against the truth at 64 and 256
@@ -611,7 +595,7 @@ static int parse_args(int argc, char **argv, options *o) {
     } else if ((strcmp(a, "--aim") == 0 || strcmp(a, "--confidence-z") == 0) && v) {
       char *end = NULL;
       double d = strtod(argv[++i], &end);
-      int is_aim = a[2] == 'a';
+      int is_aim = strcmp(a, "--aim") == 0;
       if (end == v || *end || !(d > 0.0 && d <= (is_aim ? 1.0 : 10.0))) {
         fprintf(stderr, "time_vs_error: %s must be a number in (0, %s], got '%s'\n", a,
                 is_aim ? "1" : "10", v);
@@ -694,7 +678,6 @@ int main(int argc, char **argv) {
     rc = tve_read_csv(&res, opt.out_dir, &err);
     if (rc == CV_OK) {
       print_summary(&res);
-      print_geomean(&res);
       print_estimates(&res);
       rc = tve_write_plots(&res, opt.out_dir, &err);
     }
@@ -750,7 +733,6 @@ int main(int argc, char **argv) {
     }
   }
   print_summary(&res);
-  print_geomean(&res);
   print_estimates(&res);
   cv_error_clear(&err);
   if (tve_write_csv(&res, opt.out_dir, &err) || tve_write_plots(&res, opt.out_dir, &err)) {
