@@ -168,8 +168,6 @@ static double render_cell(const char *scene, uint32_t spp, int seed, const char 
   return ratio;
 }
 
-static int compare_doubles(const void *a, const void *b);
-
 /* The median of one value over the seeds (NAN if any is not finite). */
 static double median_of(const double values[NUM_SEEDS]) {
   double sorted[NUM_SEEDS];
@@ -177,9 +175,8 @@ static double median_of(const double values[NUM_SEEDS]) {
     if (!isfinite(values[k])) return NAN;
     sorted[k] = values[k];
   }
-  qsort(sorted, NUM_SEEDS, sizeof sorted[0], compare_doubles);
-  return NUM_SEEDS % 2 ? sorted[NUM_SEEDS / 2]
-                       : 0.5 * (sorted[NUM_SEEDS / 2 - 1] + sorted[NUM_SEEDS / 2]);
+  cv_true_sort(sorted, NUM_SEEDS);
+  return cv_true_quantile(sorted, NUM_SEEDS, 0.5);
 }
 
 /* The median of the seeds' ratios against b: writes its cell and records a
@@ -210,11 +207,6 @@ static void check_median(const char *scene, uint32_t spp, const char *what,
 }
 
 /* ---- the true error ---- */
-
-static int compare_doubles(const void *a, const void *b) {
-  double x = *(const double *)a, y = *(const double *)b;
-  return (x > y) - (x < y);
-}
 
 typedef struct truth {
   double raw, corrected; /* mean RelSE, and with the reference's noise out */

@@ -63,11 +63,6 @@ enum { NUM_CI_SCENES = sizeof ci_scenes / sizeof ci_scenes[0] };
 static char failures[MAX_FAILURES][256];
 static int num_failures;
 
-static int compare_doubles(const void *a, const void *b) {
-  double x = *(const double *)a, y = *(const double *)b;
-  return (x > y) - (x < y);
-}
-
 /* True error of x (3/pixel) against the reference (tests/true_error.h):
  * the mean RelSE with the reference's own noise taken out, or the
  * p-quantile (p > 0) of the raw RelSE, as test_estimate_accuracy has it. */
@@ -174,9 +169,8 @@ static void run_scene(const cv_ref_paths *paths, const cv_ref_scene *t, const fo
     }
     double sorted[SEEDS];
     memcpy(sorted, ratios, (size_t)seeds * sizeof sorted[0]);
-    qsort(sorted, (size_t)seeds, sizeof sorted[0], compare_doubles);
-    double median =
-        seeds % 2 ? sorted[seeds / 2] : 0.5 * (sorted[seeds / 2 - 1] + sorted[seeds / 2]);
+    cv_true_sort(sorted, (size_t)seeds);
+    double median = cv_true_quantile(sorted, (size_t)seeds, 0.5);
     int ok = within >= seeds - 1 && median >= f->min_median;
     printf("%-26s %-6s goal %.3e: within %2d/%d, median true/goal %.2f, spp", t->name,
            k ? "p95" : "relmse", g->max, within, seeds, median);
